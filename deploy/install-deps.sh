@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Installs every Debian 12 package ttvla needs to build, test and run. Idempotent; run as root
+# (or with sudo available). Used by the README's commands, .ci/run and deploy/Dockerfile.
+set -euo pipefail
+
+PACKAGES=(
+  build-essential cmake ninja-build pkg-config git ca-certificates
+  # DDS: Fast DDS 2.9, its code generator (Java) and the CLI (shm clean, discovery server)
+  libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools default-jre-headless
+  # numeric, physics, assets, rendering
+  libeigen3-dev libode-dev libassimp-dev libosmesa6-dev libopencv-dev
+  # plumbing
+  libyaml-cpp-dev libspdlog-dev nlohmann-json3-dev libcli11-dev libzstd-dev zstd
+  # tests and benchmarks
+  libgtest-dev libgmock-dev libbenchmark-dev python3
+)
+
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#PACKAGES[@]} packages present"
+  exit 0
+fi
+echo "install-deps: installing ${#missing[@]} packages: ${missing[*]}"
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -q
+$SUDO apt-get install -y -q --no-install-recommends "${missing[@]}"

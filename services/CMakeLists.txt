@@ -1,0 +1,6 @@
+# Services: thin mains that wire a core library to DDS topics. Services never include each other.
+foreach(service sim expert inference reward learner)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${service}/CMakeLists.txt)
+    add_subdirectory(${service})
+  endif()
+endforeach()

@@ -1,0 +1,96 @@
+// The ODE world of the cell: table, a WidowX-250S-like 6-DOF arm with a coupled parallel-jaw
+// gripper, objects and receptacles. No rendering and no DDS here.
+//
+// The arm's joints track the inverse kinematics (Eigen, damped least squares) of the end-effector
+// target that actions move; grasping is by contact and friction only (no welding, no attach).
+// One PhysicsWorld is created at start-up and reset per episode (immutable parameters, mutable
+// episode state).
+#pragma once
+
+#include <Eigen/Geometry>
+#include <array>
+#include <memory>
+#include <vector>
+
+#include "ttvla/sim/catalog.h"
+#include "ttvla/sim/types.h"
+
+namespace ttvla::sim {
+
+struct PhysicsParams {
+  double gravity_mps2 = -9.81;
+  double grip_force_n = 40.0;        // jaw closing motor force
+  double contact_mu = 1.5;           // with dContactApprox1 (mu is a coefficient, not newtons)
+  double soft_cfm = 1e-4;
+  double soft_erp = 0.2;
+  double rolling_friction = 0.002;   // on object-support contacts, so round objects stay put
+  int max_contacts = 8;
+  double joint_speed_limit_radps = 3.0;  // joint controllers' velocity limit
+};
+
+// One robot link as the renderer draws it: a primitive and its world pose.
+struct LinkVisual {
+  CollisionShape shape;
+  Eigen::Isometry3d world_from_link = Eigen::Isometry3d::Identity();
+  Eigen::Vector3f color_rgb = Eigen::Vector3f(0.15f, 0.15f, 0.17f);
+};
+
+class PhysicsWorld {
+ public:
+  explicit PhysicsWorld(const PhysicsParams& params = {});
+  ~PhysicsWorld();
+  PhysicsWorld(const PhysicsWorld&) = delete;
+  PhysicsWorld& operator=(const PhysicsWorld&) = delete;
+
+  const PhysicsParams& params() const;
+
+  // Starts an episode: removes all objects and receptacles, puts the arm in its home pose plus
+  // `joint_offsets_rad` (Robot Pose task), opens the gripper and sets the EE target to the EE pose.
+  void reset(const std::array<double, kJointCount>& joint_offsets_rad = {});
+
+  // Adds assets resting on the table at (x, y) with yaw about z. Return handles 0, 1, ...
+  int add_object(const ObjectSpec& spec, double x_m, double y_m, double yaw_rad);
+  int add_receptacle(const ReceptacleSpec& spec, double x_m, double y_m, double yaw_rad);
+
+  // Lets things come to rest after placement (no action applied).
+  void settle(int substeps);
+
+  // Applies one control action: moves the EE target (clamped per step and to the workspace) and
+  // sets the gripper command. Call step_control() afterwards.
+  void apply_action(const Action& action);
+  // kSubstepsPerControl physics substeps of kPhysicsDtS.
+  void step_control();
+
+  // Mid-episode teleport (Obj. Rep. task): the object is placed resting at (x, y, yaw), at rest.
+  void teleport_object(int object, double x_m, double y_m, double yaw_rad);
+
+  // --- state ---
+  Eigen::Isometry3d ee_pose() const;    // measured grasp-centre frame (z along the fingers, down)
+  Eigen::Isometry3d ee_target() const;  // the target that actions move
+  std::array<double, kJointCount> joint_positions_rad() const;
+  double gripper_opening_m() const;     // distance between the finger pads
+  bool gripper_close_commanded() const;
+  Proprio proprio() const;
+
+  int object_count() const;
+  int receptacle_count() const;
+  Eigen::Isometry3d object_pose(int object) const;
+  Eigen::Vector3d object_linear_velocity(int object) const;
+  Eigen::Isometry3d receptacle_pose(int receptacle) const;
+  const ObjectSpec& object_spec(int object) const;
+  const ReceptacleSpec& receptacle_spec(int receptacle) const;
+
+  // Contacts found in the last substep.
+  bool object_touches_receptacle(int object, int receptacle) const;
+  bool object_touches_gripper(int object) const;
+  // Both fingers touch the object and the jaw is closed on it (contact force measured).
+  bool object_grasped(int object) const;
+
+  std::vector<LinkVisual> robot_visuals() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace ttvla::sim

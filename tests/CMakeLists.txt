@@ -1,0 +1,25 @@
+# Tests: one GoogleTest executable per folder; ctest labels unit / integration / system / long.
+include(GoogleTest)
+
+# ttvla_add_test_folder(<folder> <label> <libs...>): every test_*.cpp in <folder> becomes one
+# executable whose tests are discovered individually and labelled.
+function(ttvla_add_test_folder folder label)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/test_*.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  string(REPLACE "/" "_" name "ttvla_tests_${folder}")
+  add_executable(${name} ${sources})
+  target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main GTest::gmock)
+  target_compile_definitions(${name} PRIVATE TTVLA_BINARY_DIR="${CMAKE_BINARY_DIR}"
+                                             TTVLA_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  gtest_discover_tests(${name} PROPERTIES LABELS ${label} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+ttvla_add_test_folder(unit/common unit ttvla_common)
+ttvla_add_test_folder(unit/sim unit ttvla_sim)
+if(TARGET ttvla_dds)
+  ttvla_add_test_folder(unit/dds unit ttvla_dds)
+  ttvla_add_test_folder(integration integration ttvla_dds ttvla_sim)
+  ttvla_add_test_folder(system system ttvla_dds ttvla_sim)
+endif()
