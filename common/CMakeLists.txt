@@ -5,7 +5,8 @@ target_include_directories(ttvla_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inclu
 target_link_libraries(ttvla_common PUBLIC spdlog::spdlog yaml-cpp Eigen3::Eigen Threads::Threads)
 target_compile_definitions(ttvla_common PUBLIC
   TTVLA_SOURCE_ASSETS_DIR="${TTVLA_SOURCE_ASSETS_DIR}"
-  TTVLA_SOURCE_DEPLOY_DIR="${TTVLA_SOURCE_DEPLOY_DIR}")
+  TTVLA_SOURCE_DEPLOY_DIR="${TTVLA_SOURCE_DEPLOY_DIR}"
+  TTVLA_SOURCE_SIM_DIR="${CMAKE_SOURCE_DIR}/sim")
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dds/CMakeLists.txt)
   add_subdirectory(dds)

@@ -1,0 +1,235 @@
+// The cell environment: episode set-up from the task suite, physics stepping, rendering with the
+// task's overlays, and the success test.
+#include "ttvla/sim/env.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace ttvla::sim {
+namespace {
+
+constexpr double kSuccessXyMargin_m = 0.01;
+constexpr double kSuccessMaxHeight_m = 0.05;
+// Table slab drawn under the work area (the physics table is the plane z = 0).
+const Eigen::Vector3d kTableSize_m(1.1, 1.0, 0.04);
+// A crop of the overlay texture covers at least this fraction of each side.
+constexpr double kOverlayMinCropFraction = 0.35;
+
+template <typename Spec>
+int catalog_index(const std::vector<Spec>& items, const std::string& id, const char* kind) {
+  for (size_t i = 0; i < items.size(); ++i)
+    if (items[i].id == id) return static_cast<int>(i);
+  throw std::runtime_error(std::string("episode set-up names an unknown ") + kind + " '" + id + "'");
+}
+
+int load_texture_or(Renderer& renderer, const std::string& path) {
+  return path.empty() ? -1 : renderer.add_texture_file(path);
+}
+
+}  // namespace
+
+struct Env::OverlaySource {
+  cv::Mat texture_rgb;  // the full overlay texture
+  cv::Mat resized_rgb;  // this step's crop, resized to the frame (allocated once)
+};
+
+Camera Env::default_camera(const CameraIntrinsics& intrinsics) {
+  return Camera::look_at(Eigen::Vector3d(0.40, -0.14, 0.40), Eigen::Vector3d(-0.07, 0.0, 0.0), intrinsics);
+}
+
+Env::Env(const Catalog& catalog, const TaskSuite& suite, const EnvOptions& options)
+    : catalog_(catalog),
+      suite_(suite),
+      options_(options),
+      camera_(default_camera(options.intrinsics)),
+      physics_(std::make_unique<PhysicsWorld>(options.physics)) {
+  const int w = options_.intrinsics.width, h = options_.intrinsics.height;
+  rgb_.assign(static_cast<size_t>(w) * h * 3, 0);
+  segmentation_.assign(static_cast<size_t>(w) * h, 0);
+  physics_->reset();
+  if (!options_.render) return;
+
+  renderer_ = std::make_unique<Renderer>(w, h);
+  for (const auto& o : catalog_.objects) {
+    object_meshes_.push_back(renderer_->add_mesh(load_mesh(o.mesh_path, o.mesh_scale)));
+    object_textures_.push_back(load_texture_or(*renderer_, o.texture_path));
+  }
+  for (const auto& r : catalog_.receptacles) {
+    receptacle_meshes_.push_back(renderer_->add_mesh(load_mesh(r.mesh_path, r.mesh_scale)));
+    receptacle_textures_.push_back(load_texture_or(*renderer_, r.texture_path));
+  }
+  for (const auto& t : catalog_.tables) table_textures_.push_back(renderer_->add_texture_file(t.texture_path));
+  CollisionShape table_shape;
+  table_shape.kind = CollisionShape::Kind::Box;
+  table_shape.box_size_m = kTableSize_m;
+  table_mesh_ = renderer_->add_mesh(make_primitive_mesh(table_shape));
+  for (const auto& link : physics_->robot_visuals())
+    link_meshes_.push_back(renderer_->add_mesh(make_primitive_mesh(link.shape)));
+  for (const auto& o : catalog_.overlay_textures) {
+    auto source = std::make_unique<OverlaySource>();
+    cv::Mat bgr = cv::imread(o.texture_path, cv::IMREAD_COLOR);
+    if (bgr.empty()) throw std::runtime_error("overlay texture '" + o.id + "': cannot read " + o.texture_path);
+    cv::cvtColor(bgr, source->texture_rgb, cv::COLOR_BGR2RGB);
+    source->resized_rgb.create(h, w, CV_8UC3);
+    overlay_sources_.push_back(std::move(source));
+  }
+}
+
+Env::~Env() = default;
+
+void Env::reset(const std::string& task_id, uint64_t seed) {
+  const TaskSpec& task = suite_.task(task_id);
+  reset(suite_.sample(task, catalog_, seed));
+}
+
+void Env::reset(const EpisodeSetup& setup) {
+  task_ = &suite_.task(setup.task_id);
+  setup_ = setup;
+  step_index_ = 0;
+  overlay_rng_ = Rng(setup.seed).fork(6);
+
+  physics_->reset(setup.joint_offsets_rad);
+  receptacle_catalog_index_.clear();
+  object_catalog_index_.clear();
+  for (const auto& r : setup.receptacles) {
+    const int i = catalog_index(catalog_.receptacles, r.id, "receptacle");
+    receptacle_catalog_index_.push_back(i);
+    physics_->add_receptacle(catalog_.receptacles[i], r.x_m, r.y_m, r.yaw_rad);
+  }
+  for (const auto& o : setup.objects) {
+    const int i = catalog_index(catalog_.objects, o.id, "object");
+    object_catalog_index_.push_back(i);
+    physics_->add_object(catalog_.objects[i], o.x_m, o.y_m, o.yaw_rad);
+  }
+  table_catalog_index_ = catalog_index(catalog_.tables, setup.table_id, "table");
+  overlay_index_ = setup.overlay_texture_id.empty()
+                       ? -1
+                       : catalog_index(catalog_.overlay_textures, setup.overlay_texture_id, "overlay texture");
+  physics_->settle(options_.settle_substeps);
+  render_frame();
+}
+
+void Env::step(const Action& action) {
+  if (!task_) throw std::logic_error("Env::step before reset");
+  for (double v : action.values)
+    if (!std::isfinite(v)) throw std::invalid_argument("action has a non-finite value");
+  physics_->apply_action(action);
+  physics_->step_control();
+  ++step_index_;
+  if (setup_.reposition_step == step_index_) {
+    const auto& to = setup_.reposition_to;
+    physics_->teleport_object(0, to.x_m, to.y_m, to.yaw_rad);
+  }
+  render_frame();
+}
+
+void Env::render_frame() {
+  if (!renderer_) return;
+  drawables_.clear();
+  Drawable table;
+  table.mesh = table_mesh_;
+  table.texture = table_textures_[table_catalog_index_];
+  table.world_from_mesh = Eigen::Translation3d(0.0, 0.0, -kTableSize_m.z() / 2) * Eigen::Isometry3d::Identity();
+  table.segment_id = kSegmentTable;
+  drawables_.push_back(table);
+  for (int r = 0; r < physics_->receptacle_count(); ++r) {
+    const int i = receptacle_catalog_index_[r];
+    Drawable d;
+    d.mesh = receptacle_meshes_[i];
+    d.texture = receptacle_textures_[i];
+    d.color_rgb = catalog_.receptacles[i].color_rgb;
+    d.world_from_mesh = physics_->receptacle_pose(r);
+    d.segment_id = r == 0 ? kSegmentTargetReceptacle : kSegmentOtherReceptacle;
+    drawables_.push_back(d);
+  }
+  for (int o = 0; o < physics_->object_count(); ++o) {
+    const int i = object_catalog_index_[o];
+    Drawable d;
+    d.mesh = object_meshes_[i];
+    d.texture = object_textures_[i];
+    d.color_rgb = catalog_.objects[i].color_rgb;
+    d.world_from_mesh = physics_->object_pose(o);
+    d.segment_id = o == 0 ? kSegmentTargetObject : kSegmentOtherObject;
+    drawables_.push_back(d);
+  }
+  const auto links = physics_->robot_visuals();
+  for (size_t l = 0; l < links.size() && l < link_meshes_.size(); ++l) {
+    Drawable d;
+    d.mesh = link_meshes_[l];
+    d.color_rgb = links[l].color_rgb;
+    d.world_from_mesh = links[l].world_from_link;
+    d.segment_id = kSegmentRobot;
+    drawables_.push_back(d);
+  }
+  renderer_->render(camera_, drawables_, rgb_.data(), segmentation_.data());
+  apply_overlay();
+}
+
+// Texture / Noise tasks: a crop of the episode's overlay texture, re-drawn every step, resized to
+// the frame and alpha-blended over the robot, objects and receptacles (Texture) or everything
+// (Noise). The mask comes from the segmentation pass, so the blend follows the scene.
+void Env::apply_overlay() {
+  if (setup_.overlay == OverlayMode::None || overlay_index_ < 0) return;
+  OverlaySource& src = *overlay_sources_[overlay_index_];
+  const int tw = src.texture_rgb.cols, th = src.texture_rgb.rows;
+  const int cw = std::max(8, static_cast<int>(tw * overlay_rng_.uniform(kOverlayMinCropFraction, 1.0)));
+  const int ch = std::max(8, static_cast<int>(th * overlay_rng_.uniform(kOverlayMinCropFraction, 1.0)));
+  const int cx = static_cast<int>(overlay_rng_.below(static_cast<uint32_t>(tw - cw + 1)));
+  const int cy = static_cast<int>(overlay_rng_.below(static_cast<uint32_t>(th - ch + 1)));
+  cv::resize(src.texture_rgb(cv::Rect(cx, cy, cw, ch)), src.resized_rgb, src.resized_rgb.size(), 0, 0,
+             cv::INTER_LINEAR);
+
+  const float a = static_cast<float>(setup_.overlay_alpha);
+  const bool whole_frame = setup_.overlay == OverlayMode::Noise;
+  const size_t pixels = segmentation_.size();
+  const uint8_t* tex = src.resized_rgb.ptr<uint8_t>(0);
+  for (size_t p = 0; p < pixels; ++p) {
+    const uint8_t s = segmentation_[p];
+    const bool masked = whole_frame || s == kSegmentRobot || s == kSegmentTargetObject ||
+                        s == kSegmentOtherObject || s == kSegmentTargetReceptacle ||
+                        s == kSegmentOtherReceptacle;
+    if (!masked) continue;
+    for (int c = 0; c < 3; ++c) {
+      const float v = (1.0f - a) * rgb_[3 * p + c] + a * tex[3 * p + c];
+      rgb_[3 * p + c] = static_cast<uint8_t>(std::lround(v));
+    }
+  }
+}
+
+SuccessCheck Env::check_success() const {
+  SuccessCheck check;
+  const Eigen::Isometry3d object = physics_->object_pose(0);
+  const Eigen::Isometry3d receptacle = physics_->receptacle_pose(0);
+  const Eigen::Vector3d rec_half = physics_->receptacle_spec(0).shape.half_extents_m();
+  const double top_z = receptacle.translation().z() + rec_half.z();
+  check.xy_distance_m = (object.translation() - receptacle.translation()).head<2>().norm();
+  check.xy_limit_m = std::max(rec_half.x(), rec_half.y()) + kSuccessXyMargin_m;
+  check.height_above_top_m = object.translation().z() - top_z;
+  check.in_contact = physics_->object_touches_receptacle(0, 0);
+  check.released = !physics_->object_touches_gripper(0);
+  if (check.xy_distance_m > check.xy_limit_m) check.reason = "object not over the receptacle";
+  else if (check.height_above_top_m > kSuccessMaxHeight_m) check.reason = "object too high above the receptacle";
+  else if (!check.in_contact) check.reason = "object not touching the receptacle";
+  else if (!check.released) check.reason = "object still held";
+  check.success = check.reason.empty();
+  return check;
+}
+
+ExpertInput Env::expert_input() const {
+  ExpertInput in;
+  in.ee_pose = physics_->ee_pose();
+  in.ee_target = physics_->ee_target();
+  in.gripper_opening_m = physics_->gripper_opening_m();
+  in.object_grasped = physics_->object_grasped(0);
+  in.object_pose = physics_->object_pose(0);
+  in.object_shape = physics_->object_spec(0).shape;
+  in.receptacle_pose = physics_->receptacle_pose(0);
+  in.receptacle_shape = physics_->receptacle_spec(0).shape;
+  return in;
+}
+
+}  // namespace ttvla::sim
