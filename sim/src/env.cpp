@@ -49,6 +49,7 @@ Env::Env(const Catalog& catalog, const TaskSuite& suite, const EnvOptions& optio
       physics_(std::make_unique<PhysicsWorld>(options.physics)) {
   const int w = options_.intrinsics.width, h = options_.intrinsics.height;
   rgb_.assign(static_cast<size_t>(w) * h * 3, 0);
+  rendered_rgb_.assign(rgb_.size(), 0);
   segmentation_.assign(static_cast<size_t>(w) * h, 0);
   physics_->reset();
   if (!options_.render) return;
@@ -165,7 +166,8 @@ void Env::render_frame() {
     d.segment_id = kSegmentRobot;
     drawables_.push_back(d);
   }
-  renderer_->render(camera_, drawables_, rgb_.data(), segmentation_.data());
+  renderer_->render(camera_, drawables_, rendered_rgb_.data(), segmentation_.data());
+  std::copy(rendered_rgb_.begin(), rendered_rgb_.end(), rgb_.begin());
   apply_overlay();
 }
 
@@ -198,6 +200,11 @@ void Env::apply_overlay() {
       rgb_[3 * p + c] = static_cast<uint8_t>(std::lround(v));
     }
   }
+}
+
+const uint8_t* Env::overlay_rgb() const {
+  if (setup_.overlay == OverlayMode::None || overlay_index_ < 0) return nullptr;
+  return overlay_sources_[overlay_index_]->resized_rgb.ptr<uint8_t>(0);
 }
 
 SuccessCheck Env::check_success() const {

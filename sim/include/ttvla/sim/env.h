@@ -64,6 +64,10 @@ class Env {
   const std::vector<uint8_t>& rgb() const { return rgb_; }
   // Segment ids of the current frame (SegmentId), before overlays.
   const std::vector<uint8_t>& segmentation() const { return segmentation_; }
+  // The frame as rendered, before overlays, and this step's resized overlay crop (nullptr when
+  // the task has none): what the blend mixed, for tests and debugging.
+  const std::vector<uint8_t>& rendered_rgb() const { return rendered_rgb_; }
+  const uint8_t* overlay_rgb() const;
   Proprio proprio() const { return physics_->proprio(); }
   const std::string& instruction() const { return setup_.instruction; }
 
@@ -106,7 +110,7 @@ class Env {
   Rng overlay_rng_{0};
 
   std::vector<Drawable> drawables_;
-  std::vector<uint8_t> rgb_, segmentation_;
+  std::vector<uint8_t> rendered_rgb_, rgb_, segmentation_;
 };
 
 }  // namespace ttvla::sim
