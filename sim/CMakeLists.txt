@@ -8,4 +8,5 @@ target_compile_options(ttvla_sim PRIVATE ${TTVLA_NUMERIC_FLAGS})
 target_compile_definitions(ttvla_sim PRIVATE GL_GLEXT_PROTOTYPES)
 target_link_libraries(ttvla_sim
   PUBLIC ttvla_common Eigen3::Eigen opencv_core opencv_imgproc
-  PRIVATE PkgConfig::ODE PkgConfig::OSMESA assimp::assimp opencv_imgcodecs yaml-cpp)
+  PRIVATE PkgConfig::ODE PkgConfig::OSMESA assimp::assimp opencv_imgcodecs yaml-cpp
+          zstd::libzstd_shared nlohmann_json::nlohmann_json)

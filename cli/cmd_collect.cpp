@@ -1,0 +1,114 @@
+// `ttvla collect`: scripted-expert demonstrations of a suite into a dataset folder (dataset.h).
+// The expert can be perturbed DART-style: Gaussian noise is added to the executed translation
+// while the label stays the expert's own action, so the data shows recoveries.
+#include <opencv2/imgproc.hpp>
+
+#include <filesystem>
+#include <memory>
+#include <stdexcept>
+
+#include "commands.h"
+#include "ttvla/common/rng.h"
+#include "ttvla/sim/dataset.h"
+#include "ttvla/sim/env.h"
+
+namespace ttvla::cli {
+namespace {
+
+const char* const kPhaseNames[] = {"approach", "descend", "close", "lift", "carry",
+                                   "lower", "release", "retreat", "done"};
+
+uint8_t phase_index(const std::string& phase) {
+  for (uint8_t i = 0; i < std::size(kPhaseNames); ++i)
+    if (phase == kPhaseNames[i]) return i;
+  return 255;
+}
+
+struct CollectOptions {
+  CellFiles files;
+  std::string suite = "training";
+  int episodes = 10;
+  uint64_t seed = 0;
+  std::string out;
+  std::string frame_size = "160x120";
+  double action_noise_m = 0.0;
+};
+
+void run_collect(const CollectOptions& o) {
+  int fw = 0, fh = 0;
+  if (std::sscanf(o.frame_size.c_str(), "%dx%d", &fw, &fh) != 2 || fw <= 0 || fh <= 0 || fw > 640 || fh > 480)
+    throw std::invalid_argument("--frame-size '" + o.frame_size + "': expected WxH with 1..640 x 1..480");
+  if (o.episodes <= 0) throw std::invalid_argument("--episodes must be > 0");
+  if (o.action_noise_m < 0 || o.action_noise_m > 0.05) throw std::invalid_argument("--action-noise must be in [0, 0.05] m");
+  const sim::Catalog catalog = sim::load_catalog(o.files.catalog);
+  const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
+  const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
+  std::filesystem::create_directories(o.out);
+
+  sim::Env env(catalog, suite);
+  cv::Mat small(fh, fw, CV_8UC3);
+  std::vector<sim::DemoEpisodeInfo> infos;
+  ProgressBar bar("episodes", o.episodes);
+  int successes = 0;
+  for (int i = 0; i < o.episodes; ++i) {
+    const std::string& task = tasks[i % tasks.size()];
+    const uint64_t seed = o.seed + static_cast<uint64_t>(i);
+    env.reset(task, seed);
+    Rng noise = Rng(seed).fork(7);
+    sim::ScriptedExpert expert;
+    sim::DemoEpisode ep;
+    ep.frame_width = fw;
+    ep.frame_height = fh;
+    ep.instruction = env.instruction();
+    while (!env.done()) {
+      sim::DemoStep s;
+      cv::Mat full(env.height(), env.width(), CV_8UC3, const_cast<uint8_t*>(env.rgb().data()));
+      cv::resize(full, small, small.size(), 0, 0, cv::INTER_AREA);
+      s.rgb.assign(small.data, small.data + small.total() * 3);
+      s.proprio = env.proprio();
+      const Eigen::Vector3d object = env.physics().object_pose(0).translation();
+      s.object_position_m = {float(object.x()), float(object.y()), float(object.z())};
+      const sim::SuccessCheck check = env.check_success();
+      const bool grasped = env.physics().object_grasped(0);
+      s.stage = check.success ? 3 : (grasped && check.xy_distance_m <= check.xy_limit_m) ? 2 : grasped ? 1 : 0;
+      const sim::Action label = expert.act(env.expert_input());
+      s.expert_phase = phase_index(expert.phase());
+      sim::Action executed = label;
+      for (int d = 0; d < 3; ++d) executed.values[d] += noise.normal(0.0, o.action_noise_m);
+      for (int d = 0; d < 7; ++d) {
+        s.expert_action[d] = static_cast<float>(label.values[d]);
+        s.action[d] = static_cast<float>(executed.values[d]);
+      }
+      ep.steps.push_back(std::move(s));
+      env.step(executed);
+    }
+    const sim::SuccessCheck final_check = env.check_success();
+    successes += final_check.success;
+    char name[64];
+    std::snprintf(name, sizeof(name), "episode_%06d.ttvd.zst", i);
+    sim::write_demo_episode(o.out + "/" + name, ep);
+    infos.push_back({name, task, env.instruction(), env.setup().objects[0].id, env.setup().receptacles[0].id, seed,
+                     static_cast<int>(ep.steps.size()), final_check.success});
+    // The manifest is rewritten after each episode so a stopped run keeps what it collected.
+    sim::write_demo_manifest(o.out, fw, fh, infos);
+    bar.update(i + 1, "success " + std::to_string(100 * successes / (i + 1)) + "%");
+  }
+  std::printf("collected %d episodes (%d successful) into %s\n", o.episodes, successes, o.out.c_str());
+}
+
+}  // namespace
+
+void add_collect_command(CLI::App& app) {
+  auto opts = std::make_shared<CollectOptions>();
+  CLI::App* cmd = app.add_subcommand("collect", "collect scripted-expert demonstrations into a dataset");
+  opts->files.add_options(cmd);
+  cmd->add_option("--suite", opts->suite, "suite or task id")->capture_default_str();
+  cmd->add_option("--episodes", opts->episodes, "number of episodes")->capture_default_str();
+  cmd->add_option("--seed", opts->seed, "seed of the first episode (episode i uses seed + i)")->capture_default_str();
+  cmd->add_option("--out", opts->out, "dataset folder")->required();
+  cmd->add_option("--frame-size", opts->frame_size, "stored frame size WxH (resized from 640x480)")->capture_default_str();
+  cmd->add_option("--action-noise", opts->action_noise_m, "DART noise std on executed translation (m)")->capture_default_str();
+  cmd->callback([opts] { run_collect(*opts); });
+}
+
+}  // namespace ttvla::cli

@@ -1,0 +1,56 @@
+// The `ttvla` subcommands. Each registers its options on the CLI11 app and runs when chosen.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <string>
+
+#include "ttvla/sim/catalog.h"
+#include "ttvla/sim/task_suite.h"
+
+namespace ttvla::cli {
+
+// Where the cell's data comes from; every command that builds a cell takes these options.
+struct CellFiles {
+  std::string catalog = sim::default_catalog_path();
+  std::string tasks = sim::TaskSuite::default_path();
+  void add_options(CLI::App* cmd) {
+    cmd->add_option("--catalog", catalog, "asset catalog (YAML)")->capture_default_str();
+    cmd->add_option("--tasks", tasks, "task suite (YAML)")->capture_default_str();
+  }
+};
+
+void add_render_command(CLI::App& app);
+void add_collect_command(CLI::App& app);
+void add_eval_command(CLI::App& app);
+void add_bench_command(CLI::App& app);
+void add_up_command(CLI::App& app);
+
+// A one-line progress bar with rate and ETA on stderr (redrawn in place).
+class ProgressBar {
+ public:
+  ProgressBar(std::string unit, int total) : unit_(std::move(unit)), total_(total), start_(Clock::now()) {}
+  void update(int done, const std::string& suffix = "") {
+    const double elapsed_s = std::chrono::duration<double>(Clock::now() - start_).count();
+    const double rate = done > 0 ? done / elapsed_s : 0.0;
+    const int eta_s = rate > 0 ? static_cast<int>((total_ - done) / rate) : 0;
+    const int width = 24;
+    const int filled = total_ > 0 ? width * done / total_ : width;
+    std::string bar(filled, '#');
+    bar.resize(width, '.');
+    std::fprintf(stderr, "\r[%s] %d/%d %s  %.2f/s  ETA %02d:%02d  %s   ", bar.c_str(), done, total_, unit_.c_str(),
+                 rate, eta_s / 60, eta_s % 60, suffix.c_str());
+    if (done >= total_) std::fprintf(stderr, "\n");
+    std::fflush(stderr);
+  }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  std::string unit_;
+  int total_;
+  Clock::time_point start_;
+};
+
+}  // namespace ttvla::cli

@@ -1,0 +1,26 @@
+// `ttvla`: the command line of the project (DESIGN section 9).
+#include <cstdio>
+#include <exception>
+
+#include "commands.h"
+#include "ttvla/common/log.h"
+
+int main(int argc, char** argv) {
+  ttvla::init_logging("ttvla");
+  CLI::App app{"ttvla: test-time reinforcement learning of vision-language-action policies"};
+  app.require_subcommand(1);
+  ttvla::cli::add_render_command(app);
+  ttvla::cli::add_collect_command(app);
+  ttvla::cli::add_eval_command(app);
+  ttvla::cli::add_bench_command(app);
+  ttvla::cli::add_up_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "ttvla: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
