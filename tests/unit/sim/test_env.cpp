@@ -102,8 +102,11 @@ TEST(Env, ObjRepTeleportsTheObjectAtStepFive) {
     e.step(still);
     const Eigen::Vector3d after = e.physics().object_pose(0).translation();
     const double moved = (after - before).head<2>().norm();
-    if (t < 5) EXPECT_LT(moved, 0.005) << "step " << t;
-    else EXPECT_GE(moved, 0.15 - 0.005);
+    if (t < 5) {
+      EXPECT_LT(moved, 0.005) << "step " << t;
+    } else {
+      EXPECT_GE(moved, 0.15 - 0.005);
+    }
   }
   EXPECT_NEAR(e.physics().object_pose(0).translation().x(), e.setup().reposition_to.x_m, 0.005);
 }
