@@ -1,0 +1,137 @@
+// Typed DDS endpoints over the topics of the contract (DESIGN section 3): Writer<T> and Reader<T>
+// for T in ttvla::msg {Observation, Action, Progress, LoraDelta, EpisodeCommand, EpisodeStatus,
+// SimState}. QoS comes from the XML profile of the topic (both sides), every sample is validated
+// (validate.h) on both sides, and invalid incoming samples are counted per reason, logged (the
+// first few per reason) and never handed to user code.
+//
+//   Writer<msg::Observation> frames(participant);                 // ttvla/observation, lockstep QoS
+//   auto& obs = frames.sample();  /* fill obs */  frames.write(obs);  // no per-call allocation
+//
+//   Reader<msg::Action> actions(participant);
+//   msg::Action a;
+//   if (actions.take(a, std::chrono::milliseconds(100))) { ... }
+//
+//   Reader<msg::LoraDelta> deltas(participant, [](const msg::LoraDelta& d) { ... });  // callback
+#pragma once
+
+#include <ttvla/dds/participant.h>
+#include <ttvla/dds/topics.h>
+#include <ttvla/dds/validate.h>
+
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <string>
+
+namespace ttvla::dds {
+
+struct EndpointOptions {
+  std::string topic;          // empty: TopicTraits<T>::kTopic
+  std::string profile;        // empty: TopicTraits<T>::kProfile (same name for writer and reader)
+  bool data_sharing = true;   // false: turn data sharing off whatever the profile says
+};
+
+// Timestamps of a received sample (ns since the Unix epoch, CLOCK_REALTIME).
+struct SampleMeta {
+  int64_t source_timestamp_ns = 0;     // when the writer wrote it
+  int64_t reception_timestamp_ns = 0;  // when this reader received it
+};
+
+// Reject counters shared by writers and readers (thread-safe).
+class RejectStats {
+ public:
+  explicit RejectStats(std::string where);
+  // Counts the rejection and logs it if it is one of the first kLoggedPerReason of its reason.
+  void count(const Rejection& rejection);
+  uint64_t total() const;
+  std::map<std::string, uint64_t> by_reason() const;
+
+  static constexpr uint64_t kLoggedPerReason = 5;
+
+ private:
+  struct State;
+  std::string where_;
+  std::shared_ptr<State> state_;
+};
+
+template <typename T>
+class Writer {
+ public:
+  explicit Writer(Participant& participant, EndpointOptions options = {});
+  ~Writer();
+  Writer(const Writer&) = delete;
+  Writer& operator=(const Writer&) = delete;
+
+  // Validates and publishes; false (logged, counted in reject_count()) when the sample is invalid
+  // or DDS refused it. Plain types (Action) are written through a loan of the writer's pool.
+  [[nodiscard]] bool write(const T& sample);
+
+  // A reusable sample owned by the writer with schema_version set and, for Observation, pixel
+  // storage for the largest frame reserved: fill it and write() it to publish without heap
+  // allocation per call.
+  T& sample();
+
+  // Blocks until at least `count` readers are matched or `timeout` passes; returns whether they are.
+  bool wait_for_matched(size_t count, std::chrono::milliseconds timeout) const;
+  size_t matched() const;
+
+  uint64_t written() const;  // samples accepted by DDS
+  uint64_t reject_count() const;
+  std::map<std::string, uint64_t> rejects_by_reason() const;
+  const std::string& topic() const;
+  bool data_sharing() const;  // whether data sharing is on for this writer (after AUTOMATIC)
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+template <typename T>
+class Reader {
+ public:
+  using Callback = std::function<void(const T&)>;
+
+  // Polling mode: take() / try_take().
+  explicit Reader(Participant& participant, EndpointOptions options = {});
+  // Callback mode: `callback` runs on a DDS thread for each valid sample (keep it short; an
+  // exception it throws is logged and swallowed). take()/try_take() throw std::logic_error.
+  Reader(Participant& participant, Callback callback, EndpointOptions options = {});
+  ~Reader();
+  Reader(const Reader&) = delete;
+  Reader& operator=(const Reader&) = delete;
+
+  // Blocks until a valid sample is available or `timeout` passes. `out` is only assigned when
+  // the call returns true (reuse one `out` to avoid allocation).
+  bool take(T& out, std::chrono::milliseconds timeout, SampleMeta* meta = nullptr);
+  // Non-blocking take of the next valid sample.
+  bool try_take(T& out, SampleMeta* meta = nullptr);
+
+  bool wait_for_matched(size_t count, std::chrono::milliseconds timeout) const;
+  size_t matched() const;
+
+  uint64_t received() const;      // valid samples handed to user code
+  uint64_t lost() const;          // samples DDS reports lost (best effort gaps, overwritten)
+  uint64_t reject_count() const;  // invalid samples dropped
+  std::map<std::string, uint64_t> rejects_by_reason() const;
+  const std::string& topic() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+#define TTVLA_DDS_DECLARE_ENDPOINTS(Type) \
+  extern template class Writer<msg::Type>; \
+  extern template class Reader<msg::Type>;
+TTVLA_DDS_DECLARE_ENDPOINTS(Observation)
+TTVLA_DDS_DECLARE_ENDPOINTS(Action)
+TTVLA_DDS_DECLARE_ENDPOINTS(Progress)
+TTVLA_DDS_DECLARE_ENDPOINTS(LoraDelta)
+TTVLA_DDS_DECLARE_ENDPOINTS(EpisodeCommand)
+TTVLA_DDS_DECLARE_ENDPOINTS(EpisodeStatus)
+TTVLA_DDS_DECLARE_ENDPOINTS(SimState)
+#undef TTVLA_DDS_DECLARE_ENDPOINTS
+
+}  // namespace ttvla::dds

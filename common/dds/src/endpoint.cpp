@@ -1,0 +1,403 @@
+// Writer<T> / Reader<T>: typed DDS endpoints with per-topic XML QoS, validation on both sides,
+// reject accounting, blocking/non-blocking/callback takes and allocation-free publishing.
+#include "ttvla/dds/endpoint.h"
+
+#include "participant_impl.h"
+
+#include <fastdds/dds/core/status/BaseStatus.hpp>
+#include <fastdds/dds/core/status/PublicationMatchedStatus.hpp>
+#include <fastdds/dds/core/status/SubscriptionMatchedStatus.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/DataReaderListener.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
+#include <spdlog/spdlog.h>
+#include <ttvla/msg/ttvlaPubSubTypes.h>
+
+#include <atomic>
+#include <new>
+#include <stdexcept>
+#include <thread>
+#include <type_traits>
+#include <utility>
+
+namespace ttvla::dds {
+
+namespace fdds = eprosima::fastdds::dds;
+using eprosima::fastrtps::types::ReturnCode_t;
+
+// ---------------------------------------------------------------------------------------------
+// RejectStats
+
+struct RejectStats::State {
+  mutable std::mutex mutex;
+  uint64_t total = 0;
+  std::map<std::string, uint64_t> by_reason;
+};
+
+RejectStats::RejectStats(std::string where) : where_(std::move(where)), state_(std::make_shared<State>()) {}
+
+void RejectStats::count(const Rejection& rejection) {
+  uint64_t n = 0;
+  {
+    std::lock_guard<std::mutex> lock(state_->mutex);
+    ++state_->total;
+    n = ++state_->by_reason[rejection.reason];
+  }
+  if (n < kLoggedPerReason) {
+    spdlog::warn("{}: rejected a sample ({}): {}", where_, rejection.reason, rejection.detail);
+  } else if (n == kLoggedPerReason) {
+    spdlog::warn("{}: rejected a sample ({}): {} [further '{}' rejects are counted, not logged]", where_,
+                 rejection.reason, rejection.detail, rejection.reason);
+  }
+}
+
+uint64_t RejectStats::total() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return state_->total;
+}
+
+std::map<std::string, uint64_t> RejectStats::by_reason() const {
+  std::lock_guard<std::mutex> lock(state_->mutex);
+  return state_->by_reason;
+}
+
+namespace {
+
+template <typename T>
+struct PubSubTypeOf;
+#define TTVLA_DDS_PUBSUB(Type)              \
+  template <>                               \
+  struct PubSubTypeOf<msg::Type> {          \
+    using type = msg::Type##PubSubType;     \
+  };
+TTVLA_DDS_PUBSUB(Observation)
+TTVLA_DDS_PUBSUB(Action)
+TTVLA_DDS_PUBSUB(Progress)
+TTVLA_DDS_PUBSUB(LoraDelta)
+TTVLA_DDS_PUBSUB(EpisodeCommand)
+TTVLA_DDS_PUBSUB(EpisodeStatus)
+TTVLA_DDS_PUBSUB(SimState)
+#undef TTVLA_DDS_PUBSUB
+
+template <typename T>
+fdds::TypeSupport make_type_support() {
+  return fdds::TypeSupport(new typename PubSubTypeOf<T>::type());
+}
+
+std::string or_default(const std::string& value, const char* fallback) { return value.empty() ? fallback : value; }
+
+eprosima::fastrtps::Duration_t to_duration(std::chrono::nanoseconds d) {
+  if (d.count() <= 0) return eprosima::fastrtps::Duration_t(0, 0);
+  return eprosima::fastrtps::Duration_t(static_cast<int32_t>(d.count() / 1000000000),
+                                        static_cast<uint32_t>(d.count() % 1000000000));
+}
+
+int64_t to_ns(const eprosima::fastrtps::rtps::Time_t& t) { return static_cast<int64_t>(t.to_ns()); }
+
+// Polls a matched count until it reaches `count` (matching happens once per peer; 5 ms is plenty).
+template <typename CountFn>
+bool poll_matched(CountFn current, size_t count, std::chrono::milliseconds timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (true) {
+    if (current() >= count) return true;
+    if (std::chrono::steady_clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// Writer<T>
+
+template <typename T>
+struct Writer<T>::Impl {
+  std::shared_ptr<Participant::Impl> participant;
+  fdds::DataWriter* writer = nullptr;
+  std::string topic_name;
+  bool loans = false;
+  bool data_sharing = false;
+  RejectStats rejects;
+  std::atomic<uint64_t> written{0};
+  std::atomic<uint64_t> failures{0};
+  T sample;
+
+  explicit Impl(std::string where) : rejects(std::move(where)) {}
+};
+
+template <typename T>
+Writer<T>::Writer(Participant& participant, EndpointOptions options) {
+  const std::string topic_name = or_default(options.topic, TopicTraits<T>::kTopic);
+  const std::string profile_name = or_default(options.profile, TopicTraits<T>::kProfile);
+  impl_ = std::make_unique<Impl>("Writer<" + topic_name + ">");
+  impl_->participant = participant.impl();
+  impl_->topic_name = topic_name;
+
+  fdds::TypeSupport type = make_type_support<T>();
+  fdds::Topic* topic = impl_->participant->topic(topic_name, type);
+  fdds::DataWriterQos qos;
+  if (impl_->participant->publisher->get_datawriter_qos_from_profile(profile_name, qos) != ReturnCode_t::RETCODE_OK)
+    throw DdsError("data_writer profile '" + profile_name + "' (topic " + topic_name + ") not found in the profiles file");
+  if (!options.data_sharing || !type->is_bounded()) qos.data_sharing().off();
+  impl_->data_sharing = qos.data_sharing().kind() != fdds::OFF;
+  impl_->writer = impl_->participant->publisher->create_datawriter(topic, qos);
+  if (!impl_->writer)
+    throw DdsError("cannot create the writer of " + topic_name + " with profile '" + profile_name +
+                   "' (see the Fast DDS errors above)");
+  impl_->loans = type->is_plain();
+
+  impl_->sample = make_sample<T>();
+  if constexpr (std::is_same_v<T, msg::Observation>) impl_->sample.pixels().reserve(msg::MAX_PIXEL_BYTES);
+}
+
+template <typename T>
+Writer<T>::~Writer() {
+  if (impl_ && impl_->writer) {
+    if (impl_->participant->publisher->delete_datawriter(impl_->writer) != ReturnCode_t::RETCODE_OK)
+      spdlog::warn("dds: could not delete the writer of {}", impl_->topic_name);
+  }
+}
+
+template <typename T>
+bool Writer<T>::write(const T& sample) {
+  if (auto bad = validate(sample)) {
+    impl_->rejects.count(*bad);
+    return false;
+  }
+  // DataWriter::write(void*) returns bool (the ReturnCode_t overload needs an instance handle).
+  bool ok = false;
+  bool done = false;
+  if (impl_->loans) {
+    // Plain type: copy straight into the writer's (shared) pool; no serialisation step.
+    void* loaned = nullptr;
+    if (impl_->writer->loan_sample(loaned) == ReturnCode_t::RETCODE_OK) {
+      new (loaned) T(sample);
+      ok = impl_->writer->write(loaned);
+      if (!ok) impl_->writer->discard_loan(loaned);
+      done = true;
+    }
+  }
+  if (!done) ok = impl_->writer->write(const_cast<T*>(&sample));
+  if (!ok) {
+    const uint64_t n = ++impl_->failures;
+    if (n <= RejectStats::kLoggedPerReason || n % 1000 == 0)
+      spdlog::warn("Writer<{}>: DDS refused a sample ({} so far; see the Fast DDS errors above)", impl_->topic_name, n);
+    return false;
+  }
+  ++impl_->written;
+  return true;
+}
+
+template <typename T>
+T& Writer<T>::sample() {
+  return impl_->sample;
+}
+
+template <typename T>
+bool Writer<T>::wait_for_matched(size_t count, std::chrono::milliseconds timeout) const {
+  return poll_matched([this] { return matched(); }, count, timeout);
+}
+
+template <typename T>
+size_t Writer<T>::matched() const {
+  fdds::PublicationMatchedStatus status;
+  if (impl_->writer->get_publication_matched_status(status) != ReturnCode_t::RETCODE_OK) return 0;
+  return static_cast<size_t>(std::max(0, status.current_count));
+}
+
+template <typename T>
+uint64_t Writer<T>::written() const {
+  return impl_->written.load();
+}
+template <typename T>
+uint64_t Writer<T>::reject_count() const {
+  return impl_->rejects.total();
+}
+template <typename T>
+std::map<std::string, uint64_t> Writer<T>::rejects_by_reason() const {
+  return impl_->rejects.by_reason();
+}
+template <typename T>
+const std::string& Writer<T>::topic() const {
+  return impl_->topic_name;
+}
+template <typename T>
+bool Writer<T>::data_sharing() const {
+  return impl_->data_sharing;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Reader<T>
+
+template <typename T>
+struct Reader<T>::Impl : public fdds::DataReaderListener {
+  std::shared_ptr<Participant::Impl> participant;
+  fdds::DataReader* reader = nullptr;
+  std::string topic_name;
+  RejectStats rejects;
+  std::atomic<uint64_t> received{0};
+  Callback callback;
+
+  std::mutex take_mutex;  // guards `scratch` (deserialisation target) and the take itself
+  T scratch;
+  T callback_sample;
+  std::mutex callback_mutex;  // held while the callback runs; taken by the destructor
+  bool closing = false;
+
+  explicit Impl(std::string where) : rejects(std::move(where)) {}
+
+  // Takes the next valid sample into `out` (swap with the scratch, so buffers are reused).
+  bool take_one(T& out, SampleMeta* meta) {
+    std::lock_guard<std::mutex> lock(take_mutex);
+    fdds::SampleInfo info;
+    while (true) {
+      const ReturnCode_t rc = reader->take_next_sample(&scratch, &info);
+      if (rc == ReturnCode_t::RETCODE_NO_DATA) return false;
+      if (rc != ReturnCode_t::RETCODE_OK) {
+        spdlog::warn("Reader<{}>: take failed (return code {})", topic_name, rc());
+        return false;
+      }
+      if (!info.valid_data) continue;  // a dispose/unregister notification, no data
+      if (auto bad = validate(scratch)) {
+        rejects.count(*bad);
+        continue;
+      }
+      std::swap(out, scratch);
+      if (meta) {
+        meta->source_timestamp_ns = to_ns(info.source_timestamp);
+        meta->reception_timestamp_ns = to_ns(info.reception_timestamp);
+      }
+      ++received;
+      return true;
+    }
+  }
+
+  void on_data_available(fdds::DataReader*) override {
+    std::lock_guard<std::mutex> lock(callback_mutex);
+    if (closing || !callback) return;
+    while (take_one(callback_sample, nullptr)) {
+      try {
+        callback(callback_sample);
+      } catch (const std::exception& e) {
+        spdlog::error("Reader<{}>: the sample callback threw: {}", topic_name, e.what());
+      } catch (...) {
+        spdlog::error("Reader<{}>: the sample callback threw a non-standard exception", topic_name);
+      }
+    }
+  }
+};
+
+template <typename T>
+Reader<T>::Reader(Participant& participant, EndpointOptions options) : Reader(participant, Callback{}, std::move(options)) {}
+
+template <typename T>
+Reader<T>::Reader(Participant& participant, Callback callback, EndpointOptions options) {
+  const std::string topic_name = or_default(options.topic, TopicTraits<T>::kTopic);
+  const std::string profile_name = or_default(options.profile, TopicTraits<T>::kProfile);
+  impl_ = std::make_unique<Impl>("Reader<" + topic_name + ">");
+  impl_->participant = participant.impl();
+  impl_->topic_name = topic_name;
+  impl_->callback = std::move(callback);
+
+  fdds::TypeSupport type = make_type_support<T>();
+  fdds::Topic* topic = impl_->participant->topic(topic_name, type);
+  fdds::DataReaderQos qos;
+  if (impl_->participant->subscriber->get_datareader_qos_from_profile(profile_name, qos) != ReturnCode_t::RETCODE_OK)
+    throw DdsError("data_reader profile '" + profile_name + "' (topic " + topic_name + ") not found in the profiles file");
+  if (!options.data_sharing || !type->is_bounded()) qos.data_sharing().off();
+  if constexpr (std::is_same_v<T, msg::Observation>) {
+    impl_->scratch.pixels().reserve(msg::MAX_PIXEL_BYTES);
+    impl_->callback_sample.pixels().reserve(msg::MAX_PIXEL_BYTES);
+  }
+  // The listener is attached at creation so no sample slips past the callback.
+  fdds::DataReaderListener* listener = impl_->callback ? impl_.get() : nullptr;
+  impl_->reader = impl_->participant->subscriber->create_datareader(
+      topic, qos, listener, listener ? fdds::StatusMask::data_available() : fdds::StatusMask::none());
+  if (!impl_->reader)
+    throw DdsError("cannot create the reader of " + topic_name + " with profile '" + profile_name +
+                   "' (see the Fast DDS errors above)");
+}
+
+template <typename T>
+Reader<T>::~Reader() {
+  if (!impl_ || !impl_->reader) return;
+  {
+    // Waits for a running callback; later notifications return at once.
+    std::lock_guard<std::mutex> lock(impl_->callback_mutex);
+    impl_->closing = true;
+  }
+  impl_->reader->set_listener(nullptr);
+  if (impl_->participant->subscriber->delete_datareader(impl_->reader) != ReturnCode_t::RETCODE_OK)
+    spdlog::warn("dds: could not delete the reader of {}", impl_->topic_name);
+}
+
+template <typename T>
+bool Reader<T>::try_take(T& out, SampleMeta* meta) {
+  if (impl_->callback) throw std::logic_error("Reader<" + impl_->topic_name + ">: take in callback mode");
+  return impl_->take_one(out, meta);
+}
+
+template <typename T>
+bool Reader<T>::take(T& out, std::chrono::milliseconds timeout, SampleMeta* meta) {
+  if (impl_->callback) throw std::logic_error("Reader<" + impl_->topic_name + ">: take in callback mode");
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (true) {
+    if (impl_->take_one(out, meta)) return true;
+    const auto left = deadline - std::chrono::steady_clock::now();
+    if (left <= std::chrono::nanoseconds::zero()) return false;
+    // Wakes on the next unread sample (which may still be rejected: then loop with the time left).
+    impl_->reader->wait_for_unread_message(to_duration(left));
+  }
+}
+
+template <typename T>
+bool Reader<T>::wait_for_matched(size_t count, std::chrono::milliseconds timeout) const {
+  return poll_matched([this] { return matched(); }, count, timeout);
+}
+
+template <typename T>
+size_t Reader<T>::matched() const {
+  fdds::SubscriptionMatchedStatus status;
+  if (impl_->reader->get_subscription_matched_status(status) != ReturnCode_t::RETCODE_OK) return 0;
+  return static_cast<size_t>(std::max(0, status.current_count));
+}
+
+template <typename T>
+uint64_t Reader<T>::received() const {
+  return impl_->received.load();
+}
+template <typename T>
+uint64_t Reader<T>::lost() const {
+  fdds::SampleLostStatus status;
+  if (impl_->reader->get_sample_lost_status(status) != ReturnCode_t::RETCODE_OK) return 0;
+  return static_cast<uint64_t>(std::max(0, status.total_count));
+}
+template <typename T>
+uint64_t Reader<T>::reject_count() const {
+  return impl_->rejects.total();
+}
+template <typename T>
+std::map<std::string, uint64_t> Reader<T>::rejects_by_reason() const {
+  return impl_->rejects.by_reason();
+}
+template <typename T>
+const std::string& Reader<T>::topic() const {
+  return impl_->topic_name;
+}
+
+#define TTVLA_DDS_DEFINE_ENDPOINTS(Type) \
+  template class Writer<msg::Type>;      \
+  template class Reader<msg::Type>;
+TTVLA_DDS_DEFINE_ENDPOINTS(Observation)
+TTVLA_DDS_DEFINE_ENDPOINTS(Action)
+TTVLA_DDS_DEFINE_ENDPOINTS(Progress)
+TTVLA_DDS_DEFINE_ENDPOINTS(LoraDelta)
+TTVLA_DDS_DEFINE_ENDPOINTS(EpisodeCommand)
+TTVLA_DDS_DEFINE_ENDPOINTS(EpisodeStatus)
+TTVLA_DDS_DEFINE_ENDPOINTS(SimState)
+#undef TTVLA_DDS_DEFINE_ENDPOINTS
+
+}  // namespace ttvla::dds

@@ -1,0 +1,139 @@
+// Participant: XML profile loading, domain/partition resolution and the DDS entity lifetime.
+#include "participant_impl.h"
+
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
+#include <fastdds/dds/publisher/qos/PublisherQos.hpp>
+#include <fastdds/dds/subscriber/qos/SubscriberQos.hpp>
+#include <spdlog/spdlog.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <iomanip>
+#include <set>
+#include <sstream>
+
+namespace ttvla::dds {
+
+using eprosima::fastdds::dds::DomainParticipantFactory;
+using eprosima::fastrtps::types::ReturnCode_t;
+
+namespace {
+
+std::string env_or_empty(const char* name) {
+  const char* value = std::getenv(name);
+  return value ? std::string(value) : std::string();
+}
+
+}  // namespace
+
+std::string default_profiles_file() {
+  if (auto file = env_or_empty("TTVLA_PROFILES"); !file.empty()) return file;
+  if (auto dir = env_or_empty("TTVLA_DEPLOY"); !dir.empty()) return dir + "/ttvla_profiles.xml";
+  return TTVLA_SOURCE_DEPLOY_DIR "/ttvla_profiles.xml";
+}
+
+void load_profiles(const std::string& file_arg) {
+  static std::mutex mutex;
+  static std::set<std::string> loaded;
+  const std::string file = file_arg.empty() ? default_profiles_file() : file_arg;
+  std::lock_guard<std::mutex> lock(mutex);
+  if (loaded.count(file)) return;
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(file, ec))
+    throw DdsError("DDS profiles file not found: '" + file + "' (set TTVLA_PROFILES to the path of ttvla_profiles.xml)");
+  if (DomainParticipantFactory::get_instance()->load_XML_profiles_file(file) != ReturnCode_t::RETCODE_OK)
+    throw DdsError("cannot load the DDS profiles file '" + file + "' (see the Fast DDS XML errors above)");
+  loaded.insert(file);
+  spdlog::debug("dds: loaded profiles from {}", file);
+}
+
+uint32_t domain_id_from_env(uint32_t fallback) {
+  const std::string text = env_or_empty("TTVLA_DOMAIN");
+  if (text.empty()) return fallback;
+  char* end = nullptr;
+  const long value = std::strtol(text.c_str(), &end, 10);
+  if (end != text.c_str() + text.size() || value < 0 || value > 232)
+    throw DdsError("TTVLA_DOMAIN='" + text + "' is not a DDS domain id (0..232)");
+  return static_cast<uint32_t>(value);
+}
+
+eprosima::fastdds::dds::Topic* Participant::Impl::topic(const std::string& topic_name,
+                                                        eprosima::fastdds::dds::TypeSupport type) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  auto found = topics_.find(topic_name);
+  if (found != topics_.end()) {
+    if (found->second->get_type_name() != type.get_type_name())
+      throw DdsError("topic '" + topic_name + "' is already used with type " + found->second->get_type_name() +
+                     ", not " + type.get_type_name());
+    return found->second;
+  }
+  // Registering the same type again is harmless (RETCODE_OK); a clash would be a programming error.
+  if (type.register_type(participant) != ReturnCode_t::RETCODE_OK)
+    throw DdsError("cannot register type " + type.get_type_name());
+  auto* created = participant->create_topic(topic_name, type.get_type_name(), eprosima::fastdds::dds::TOPIC_QOS_DEFAULT);
+  if (!created) throw DdsError("cannot create topic '" + topic_name + "'");
+  topics_.emplace(topic_name, created);
+  return created;
+}
+
+Participant::Impl::~Impl() {
+  if (!participant) return;
+  // Endpoints are gone (they hold this Impl); topics, publisher and subscriber go with the participant.
+  if (participant->delete_contained_entities() != ReturnCode_t::RETCODE_OK)
+    spdlog::warn("dds: participant '{}': could not delete all its entities", name);
+  if (DomainParticipantFactory::get_instance()->delete_participant(participant) != ReturnCode_t::RETCODE_OK)
+    spdlog::warn("dds: could not delete participant '{}'", name);
+}
+
+Participant::Participant(ParticipantOptions options) : impl_(std::make_shared<Impl>()) {
+  load_profiles(options.profiles_file);
+  auto* factory = DomainParticipantFactory::get_instance();
+  eprosima::fastdds::dds::DomainParticipantQos qos;
+  if (factory->get_participant_qos_from_profile(options.profile, qos) != ReturnCode_t::RETCODE_OK)
+    throw DdsError("participant profile '" + options.profile + "' not found in " +
+                   (options.profiles_file.empty() ? default_profiles_file() : options.profiles_file));
+  qos.name(options.name);
+
+  impl_->name = options.name;
+  impl_->profile = options.profile;
+  impl_->domain_id = options.domain_id ? *options.domain_id : domain_id_from_env(0);
+  impl_->partition = options.partition ? *options.partition : env_or_empty("TTVLA_PARTITION");
+
+  impl_->participant = factory->create_participant(impl_->domain_id, qos);
+  if (!impl_->participant)
+    throw DdsError("cannot create DDS participant '" + options.name + "' on domain " + std::to_string(impl_->domain_id) +
+                   " with profile '" + options.profile + "' (see the Fast DDS errors above)");
+
+  eprosima::fastdds::dds::PublisherQos publisher_qos = eprosima::fastdds::dds::PUBLISHER_QOS_DEFAULT;
+  eprosima::fastdds::dds::SubscriberQos subscriber_qos = eprosima::fastdds::dds::SUBSCRIBER_QOS_DEFAULT;
+  if (!impl_->partition.empty()) {
+    publisher_qos.partition().push_back(impl_->partition.c_str());
+    subscriber_qos.partition().push_back(impl_->partition.c_str());
+  }
+  impl_->publisher = impl_->participant->create_publisher(publisher_qos);
+  impl_->subscriber = impl_->participant->create_subscriber(subscriber_qos);
+  if (!impl_->publisher || !impl_->subscriber)
+    throw DdsError("cannot create the publisher/subscriber of participant '" + options.name + "'");
+  spdlog::debug("dds: participant '{}' ({}) on domain {}, partition '{}'", impl_->name, guid_prefix(),
+                impl_->domain_id, impl_->partition);
+}
+
+Participant::~Participant() = default;
+
+uint32_t Participant::domain_id() const { return impl_->domain_id; }
+const std::string& Participant::name() const { return impl_->name; }
+const std::string& Participant::partition() const { return impl_->partition; }
+const std::string& Participant::profile() const { return impl_->profile; }
+
+std::string Participant::guid_prefix() const {
+  const auto& prefix = impl_->participant->guid().guidPrefix;
+  std::ostringstream out;
+  for (size_t i = 0; i < prefix.size; ++i) {
+    if (i) out << '.';
+    out << std::hex << std::setw(2) << std::setfill('0') << static_cast<int>(prefix.value[i]);
+  }
+  return out.str();
+}
+
+}  // namespace ttvla::dds

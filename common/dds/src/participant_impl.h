@@ -1,0 +1,38 @@
+// Internals shared by participant.cpp and endpoint.cpp (not installed).
+#pragma once
+
+#include "ttvla/dds/participant.h"
+
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/Topic.hpp>
+#include <fastdds/dds/topic/TypeSupport.hpp>
+
+#include <map>
+#include <mutex>
+#include <string>
+
+namespace ttvla::dds {
+
+struct Participant::Impl {
+  eprosima::fastdds::dds::DomainParticipant* participant = nullptr;
+  eprosima::fastdds::dds::Publisher* publisher = nullptr;
+  eprosima::fastdds::dds::Subscriber* subscriber = nullptr;
+  std::string name;
+  std::string partition;
+  std::string profile;
+  uint32_t domain_id = 0;
+
+  // The topic `topic_name` of `type` (created on first use; one per name in a participant).
+  // Throws DdsError when the name is already used with another type.
+  eprosima::fastdds::dds::Topic* topic(const std::string& topic_name, eprosima::fastdds::dds::TypeSupport type);
+
+  ~Impl();
+
+ private:
+  std::mutex mutex_;
+  std::map<std::string, eprosima::fastdds::dds::Topic*> topics_;
+};
+
+}  // namespace ttvla::dds
