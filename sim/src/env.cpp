@@ -6,11 +6,16 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <stdexcept>
 
 namespace ttvla::sim {
 namespace {
+
+double ms_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+}
 
 constexpr double kSuccessXyMargin_m = 0.01;
 constexpr double kSuccessMaxHeight_m = 0.05;
@@ -118,6 +123,7 @@ void Env::step(const Action& action) {
   if (!task_) throw std::logic_error("Env::step before reset");
   for (double v : action.values)
     if (!std::isfinite(v)) throw std::invalid_argument("action has a non-finite value");
+  const auto start = std::chrono::steady_clock::now();
   physics_->apply_action(action);
   physics_->step_control();
   ++step_index_;
@@ -125,6 +131,7 @@ void Env::step(const Action& action) {
     const auto& to = setup_.reposition_to;
     physics_->teleport_object(0, to.x_m, to.y_m, to.yaw_rad);
   }
+  timing_.physics_ms = ms_since(start);
   render_frame();
 }
 
@@ -166,9 +173,13 @@ void Env::render_frame() {
     d.segment_id = kSegmentRobot;
     drawables_.push_back(d);
   }
+  const auto render_start = std::chrono::steady_clock::now();
   renderer_->render(camera_, drawables_, rendered_rgb_.data(), segmentation_.data());
+  timing_.render_ms = ms_since(render_start);
+  const auto overlay_start = std::chrono::steady_clock::now();
   std::copy(rendered_rgb_.begin(), rendered_rgb_.end(), rgb_.begin());
   apply_overlay();
+  timing_.overlay_ms = ms_since(overlay_start);
 }
 
 // Texture / Noise tasks: a crop of the episode's overlay texture, re-drawn every step, resized to

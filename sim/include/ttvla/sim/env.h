@@ -19,6 +19,13 @@
 
 namespace ttvla::sim {
 
+// Wall time of the parts of the last reset() or step(), for benchmarks.
+struct StepTiming {
+  double physics_ms = 0;
+  double render_ms = 0;   // GL draw + readback, both passes
+  double overlay_ms = 0;  // the task's blend
+};
+
 struct EnvOptions {
   bool render = true;  // false: physics only (frames stay black), for fast expert trials
   CameraIntrinsics intrinsics;
@@ -71,6 +78,8 @@ class Env {
   Proprio proprio() const { return physics_->proprio(); }
   const std::string& instruction() const { return setup_.instruction; }
 
+  const StepTiming& last_timing() const { return timing_; }
+
   SuccessCheck check_success() const;
   ExpertInput expert_input() const;
   const PhysicsWorld& physics() const { return *physics_; }
@@ -109,6 +118,7 @@ class Env {
   int step_index_ = 0;
   Rng overlay_rng_{0};
 
+  StepTiming timing_;
   std::vector<Drawable> drawables_;
   std::vector<uint8_t> rendered_rgb_, rgb_, segmentation_;
 };

@@ -1,0 +1,251 @@
+// `ttvla eval`: runs a suite through DDS. It starts the sim and the policy as separate
+// participants (child processes), sends one EpisodeCommand per (task, trial), waits for each
+// EpisodeStatus, appends per-episode records to DIR/episodes.jsonl as they finish, and writes
+// DIR/results.json. Every arm uses the same seeds (seed, seed + 1, ...), so arms are paired.
+// `ttvla up` is an eval with the shipped defaults.
+#include <nlohmann/json.hpp>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <stdexcept>
+#include <thread>
+
+#include "commands.h"
+#include "process.h"
+#include "ttvla/common/shutdown.h"
+#include "ttvla/dds/endpoint.h"
+
+namespace ttvla::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct EvalOptions {
+  CellFiles files;
+  std::string policy = "expert";
+  std::string suite = "training";
+  int trials = 10;
+  uint64_t seed = 0;
+  std::string arms = "baseline";
+  std::string out;
+  std::string mode = "lockstep";
+  int horizon_steps = 160;
+  double episode_timeout_s = 300;
+  int domain = -1;
+};
+
+struct EpisodeRecord {
+  std::string task, arm, policy, reason;
+  uint64_t seed = 0, episode_id = 0;
+  bool success = false, finished = false;
+  double wall_s = 0;
+};
+
+void write_results(const EvalOptions& o, const std::vector<std::string>& tasks, const std::vector<std::string>& arms,
+                   const std::vector<EpisodeRecord>& records) {
+  nlohmann::json j;
+  j["format"] = "ttvla-results/1";
+  j["suite"] = o.suite;
+  j["policy"] = o.policy;
+  j["trials"] = o.trials;
+  j["seed"] = o.seed;
+  j["mode"] = o.mode;
+  j["horizon_steps"] = o.horizon_steps;
+  j["tasks"] = nlohmann::json::array();
+  int failed_runs = 0;
+  for (const auto& task : tasks)
+    for (const auto& arm : arms) {
+      int episodes = 0, successes = 0;
+      std::vector<uint64_t> seeds;
+      for (const auto& r : records)
+        if (r.task == task && r.arm == arm) {
+          ++episodes;
+          successes += r.success;
+          seeds.push_back(r.seed);
+          failed_runs += !r.finished;
+        }
+      if (episodes == 0) continue;
+      j["tasks"].push_back({{"task", task}, {"arm", arm}, {"policy", o.policy}, {"episodes", episodes},
+                            {"successes", successes}, {"success_rate", double(successes) / episodes},
+                            {"seeds", seeds}});
+    }
+  j["episodes_not_finished"] = failed_runs;
+  const std::string path = o.out + "/results.json";
+  std::ofstream(path + ".tmp") << j.dump(2) << "\n";
+  std::filesystem::rename(path + ".tmp", path);
+}
+
+void print_table(const std::vector<std::string>& tasks, const std::vector<std::string>& arms,
+                 const std::vector<EpisodeRecord>& records) {
+  std::printf("\n%-14s", "task");
+  for (const auto& arm : arms) std::printf(" %14s", arm.c_str());
+  std::printf("\n");
+  for (const auto& task : tasks) {
+    std::printf("%-14s", task.c_str());
+    for (const auto& arm : arms) {
+      int n = 0, s = 0;
+      for (const auto& r : records)
+        if (r.task == task && r.arm == arm) n++, s += r.success;
+      std::printf("   %5.1f%% %2d/%-2d", n ? 100.0 * s / n : 0.0, s, n);
+    }
+    std::printf("\n");
+  }
+}
+
+std::vector<std::string> split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  size_t start = 0;
+  while (start <= s.size()) {
+    const size_t end = s.find(sep, start);
+    out.push_back(s.substr(start, end == std::string::npos ? std::string::npos : end - start));
+    if (end == std::string::npos) break;
+    start = end + 1;
+  }
+  return out;
+}
+
+void run_eval(const EvalOptions& o) {
+  if (o.trials <= 0) throw std::invalid_argument("--trials must be > 0");
+  if (o.out.empty()) throw std::invalid_argument("--out is required");
+  const std::vector<std::string> arms = split(o.arms, ',');
+  for (const auto& arm : arms)
+    if (arm != "baseline")
+      throw std::invalid_argument("--arms: '" + arm + "' is not available with --policy " + o.policy +
+                                  " (the expert does not adapt; use baseline)");
+  const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
+  const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
+  std::filesystem::create_directories(o.out + "/logs");
+
+  // Each run gets its own DDS domain unless told otherwise, so concurrent runs never cross-talk.
+  const int domain = o.domain >= 0 ? o.domain
+                                   : (std::getenv("TTVLA_DOMAIN") ? std::atoi(std::getenv("TTVLA_DOMAIN"))
+                                                                  : 100 + static_cast<int>(getpid() % 100));
+  setenv("TTVLA_DOMAIN", std::to_string(domain).c_str(), 1);
+  const std::string bin = executable_dir();
+  std::vector<std::unique_ptr<ChildProcess>> services;
+  services.push_back(std::make_unique<ChildProcess>(
+      bin + "/ttvla-sim", std::vector<std::string>{"--catalog", o.files.catalog, "--tasks", o.files.tasks},
+      o.out + "/logs/ttvla-sim.log"));
+  services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-expert",
+                                                    std::vector<std::string>{"--catalog", o.files.catalog},
+                                                    o.out + "/logs/ttvla-expert.log"));
+
+  dds::Participant participant({.name = "ttvla-eval", .domain_id = static_cast<uint32_t>(domain)});
+  dds::Writer<msg::EpisodeCommand> commands(participant);
+  dds::Reader<msg::EpisodeStatus> statuses(participant);
+  auto check_services = [&] {
+    for (auto& s : services)
+      if (!s->running())
+        throw std::runtime_error(s->name() + " " + s->exit_description() + " (log: " + s->log_path() + ")");
+  };
+  const auto discovery_deadline = Clock::now() + std::chrono::seconds(30);
+  while (!(commands.matched() >= 1 && statuses.matched() >= 1)) {
+    check_services();
+    if (Clock::now() > discovery_deadline) throw std::runtime_error("the sim did not join domain " + std::to_string(domain) + " within 30 s");
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+
+  std::ofstream episodes_log(o.out + "/episodes.jsonl", std::ios::app);
+  std::vector<EpisodeRecord> records;
+  const int total = static_cast<int>(tasks.size() * arms.size()) * o.trials;
+  ProgressBar bar("episodes", total);
+  // Episode ids are unique per run (time-based prefix), so a sim never mistakes a new run's
+  // episode for one it already ran.
+  const uint64_t id_base = static_cast<uint64_t>(std::time(nullptr)) << 20;
+  uint64_t next_id = id_base + 1;
+  int successes = 0;
+  for (const auto& task : tasks)
+    for (const auto& arm : arms)
+      for (int trial = 0; trial < o.trials; ++trial) {
+        if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
+        EpisodeRecord rec{task, arm, o.policy, "", o.seed + static_cast<uint64_t>(trial), next_id++};
+        msg::EpisodeCommand c = dds::make_sample<msg::EpisodeCommand>();
+        c.episode_id(rec.episode_id);
+        c.suite(o.suite.substr(0, 31));
+        c.task(task);
+        c.seed(rec.seed);
+        c.mode(o.mode == "realtime" ? msg::REALTIME : msg::LOCKSTEP);
+        c.horizon_steps(o.horizon_steps);
+        c.continual(false);
+        c.kind(msg::START);
+        const auto started = Clock::now();
+        if (!commands.write(c)) throw std::runtime_error("could not publish the episode command");
+        msg::EpisodeStatus s;
+        bool done = false;
+        while (!done) {
+          check_services();
+          if (Clock::now() - started > std::chrono::duration<double>(o.episode_timeout_s)) {
+            rec.reason = "no final status within " + std::to_string(o.episode_timeout_s) + " s";
+            break;
+          }
+          if (!statuses.take(s, std::chrono::milliseconds(200))) continue;
+          if (s.episode_id() != rec.episode_id) continue;
+          if (s.state() == msg::FINISHED || s.state() == msg::FAILED) {
+            rec.finished = s.state() == msg::FINISHED;
+            rec.success = rec.finished && s.success();
+            rec.reason = s.reason().to_string();
+            done = true;
+          }
+        }
+        rec.wall_s = std::chrono::duration<double>(Clock::now() - started).count();
+        successes += rec.success;
+        records.push_back(rec);
+        episodes_log << nlohmann::json{{"task", rec.task}, {"arm", rec.arm}, {"policy", rec.policy},
+                                       {"seed", rec.seed}, {"episode_id", rec.episode_id},
+                                       {"finished", rec.finished}, {"success", rec.success},
+                                       {"reason", rec.reason}, {"wall_s", rec.wall_s}}
+                            .dump()
+                     << std::endl;
+        bar.update(static_cast<int>(records.size()),
+                   task + "  success " + std::to_string(100 * successes / static_cast<int>(records.size())) + "%");
+      }
+  write_results(o, tasks, arms, records);
+  print_table(tasks, arms, records);
+  std::printf("\nwrote %s/results.json (%zu episodes)\n", o.out.c_str(), records.size());
+}
+
+void add_eval_options(CLI::App* cmd, EvalOptions& o) {
+  o.files.add_options(cmd);
+  cmd->add_option("--policy", o.policy, "policy participant")->check(CLI::IsMember({"expert"}))->capture_default_str();
+  cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();
+  cmd->add_option("--trials", o.trials, "episodes per task and arm")->capture_default_str();
+  cmd->add_option("--seed", o.seed, "seed of the first trial (trial i uses seed + i)")->capture_default_str();
+  cmd->add_option("--arms", o.arms, "comma-separated arms")->capture_default_str();
+  cmd->add_option("--mode", o.mode, "timing mode")->check(CLI::IsMember({"lockstep", "realtime"}))->capture_default_str();
+  cmd->add_option("--horizon", o.horizon_steps, "steps per episode")->capture_default_str()->check(CLI::Range(1, 1000));
+  cmd->add_option("--episode-timeout", o.episode_timeout_s, "seconds before an episode is given up")->capture_default_str();
+  cmd->add_option("--domain", o.domain, "DDS domain id (default: $TTVLA_DOMAIN, else one per run)");
+}
+
+}  // namespace
+
+void add_eval_command(CLI::App& app) {
+  auto opts = std::make_shared<EvalOptions>();
+  CLI::App* cmd = app.add_subcommand("eval", "run a suite through DDS and write DIR/results.json");
+  add_eval_options(cmd, *opts);
+  cmd->add_option("--out", opts->out, "output folder")->required();
+  cmd->callback([opts] {
+    install_shutdown_handlers();
+    run_eval(*opts);
+  });
+}
+
+void add_up_command(CLI::App& app) {
+  auto opts = std::make_shared<EvalOptions>();
+  opts->suite = "unseen";
+  opts->trials = 4;
+  opts->out = "out/up";
+  CLI::App* cmd = app.add_subcommand("up", "the main job: start the services on this host and run the unseen suite");
+  add_eval_options(cmd, *opts);
+  cmd->add_option("--out", opts->out, "output folder")->capture_default_str();
+  cmd->callback([opts] {
+    install_shutdown_handlers();
+    run_eval(*opts);
+  });
+}
+
+}  // namespace ttvla::cli

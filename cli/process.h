@@ -1,0 +1,41 @@
+// Child processes of the `ttvla` command: the services it starts for a run. A ChildProcess is
+// stopped (SIGTERM, then SIGKILL after a grace period) when it goes out of scope, so a failing
+// command never leaves services behind.
+#pragma once
+
+#include <sys/types.h>
+
+#include <chrono>
+#include <string>
+#include <vector>
+
+namespace ttvla::cli {
+
+class ChildProcess {
+ public:
+  // Starts `program` (a path) with `args`, stdout+stderr appended to `log_path`.
+  ChildProcess(const std::string& program, const std::vector<std::string>& args, const std::string& log_path);
+  ~ChildProcess();
+  ChildProcess(const ChildProcess&) = delete;
+  ChildProcess& operator=(const ChildProcess&) = delete;
+
+  pid_t pid() const { return pid_; }
+  const std::string& name() const { return name_; }
+  const std::string& log_path() const { return log_path_; }
+  // False once the process has exited (its status is kept for exit_description()).
+  bool running();
+  std::string exit_description() const;
+  // SIGTERM, wait up to `grace`, then SIGKILL.
+  void stop(std::chrono::milliseconds grace = std::chrono::milliseconds(3000));
+
+ private:
+  pid_t pid_ = -1;
+  int status_ = 0;
+  bool exited_ = false;
+  std::string name_, log_path_;
+};
+
+// Folder of the ttvla executables: $TTVLA_BIN_DIR, else the folder of the running `ttvla`.
+std::string executable_dir();
+
+}  // namespace ttvla::cli

@@ -1,0 +1,282 @@
+// ttvla-sim: the simulated cell as a DDS participant. It runs one episode per EpisodeCommand,
+// publishes Observation, SimState and EpisodeStatus, and applies the Actions it receives.
+//
+// Lockstep: after publishing observation t the sim waits (bounded) for the action answering
+// (episode, t); a missing action ends the episode with a stated reason. Realtime: the sim steps
+// at the control rate and applies the newest action of the episode (holding the target when none
+// has arrived). After the last step it publishes the final observation (step = horizon), so the
+// reward service can score the last transition, then the FINISHED status with the success test.
+#include <CLI/CLI.hpp>
+
+#include <chrono>
+#include <ctime>
+#include <set>
+#include <thread>
+
+#include "ttvla/common/log.h"
+#include "ttvla/common/shutdown.h"
+#include "ttvla/dds/endpoint.h"
+#include "ttvla/dds/pose_convert.h"
+#include "ttvla/sim/env.h"
+
+namespace {
+
+using namespace ttvla;
+using Clock = std::chrono::steady_clock;
+
+uint64_t monotonic_ns() {
+  timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return uint64_t(ts.tv_sec) * 1000000000ull + uint64_t(ts.tv_nsec);
+}
+
+struct Options {
+  std::string catalog = sim::default_catalog_path();
+  std::string tasks = sim::TaskSuite::default_path();
+  double action_timeout_s = 10.0;
+  int max_horizon_steps = 1000;
+};
+
+class SimService {
+ public:
+  SimService(const Options& options, const sim::Catalog& catalog, const sim::TaskSuite& suite)
+      : options_(options),
+        env_(catalog, suite),
+        participant_({.name = "ttvla-sim"}),
+        observations_(participant_),
+        states_(participant_),
+        statuses_(participant_),
+        commands_(participant_),
+        actions_(participant_) {}
+
+  void run() {
+    spdlog::info("ready on domain {} (partition '{}')", participant_.domain_id(), participant_.partition());
+    msg::EpisodeCommand command;
+    while (!shutdown_requested()) {
+      if (!commands_.take(command, std::chrono::milliseconds(200))) continue;
+      if (command.kind() != msg::START) continue;  // STOP outside an episode: nothing to stop
+      // EpisodeCommand is TRANSIENT_LOCAL: a restarted reader sees the last command again.
+      if (!finished_.insert(command.episode_id()).second) continue;
+      run_episode(command);
+    }
+    spdlog::info("shutting down: {} episodes run, {} stale and {} rejected actions", finished_.size(),
+                 stale_actions_, actions_.reject_count());
+  }
+
+ private:
+  void publish_status(const msg::EpisodeCommand& c, msg::EpisodeState state, uint32_t step, bool success,
+                      const std::string& reason) {
+    msg::EpisodeStatus s = dds::make_sample<msg::EpisodeStatus>();
+    s.episode_id(c.episode_id());
+    s.suite(c.suite());
+    s.task(c.task());
+    s.seed(c.seed());
+    s.state(state);
+    s.step(step);
+    s.success(success);
+    s.reason(reason.substr(0, 255));
+    if (!statuses_.write(s)) spdlog::error("episode {}: could not publish its status", c.episode_id());
+  }
+
+  void publish_observation(uint64_t episode_id, uint32_t step) {
+    msg::Observation& o = observations_.sample();
+    o.episode_id(episode_id);
+    o.step(step);
+    o.stamp_ns(monotonic_ns());
+    o.instruction(env_.instruction().substr(0, 255));
+    o.width(env_.width());
+    o.height(env_.height());
+    o.pixels().assign(env_.rgb().begin(), env_.rgb().end());
+    o.proprio() = env_.proprio();
+    if (!observations_.write(o)) spdlog::error("episode {} step {}: observation not published", episode_id, step);
+
+    const sim::PhysicsWorld& physics = env_.physics();
+    msg::SimState& s = state_;
+    s.schema_version(msg::CURRENT_SCHEMA_VERSION);
+    s.episode_id(episode_id);
+    s.step(step);
+    s.stamp_ns(o.stamp_ns());
+    s.ee_pose(dds::to_msg(physics.ee_pose()));
+    s.ee_target_pose(dds::to_msg(physics.ee_target()));
+    s.gripper_opening_m(physics.gripper_opening_m());
+    s.gripper_closed(physics.gripper_close_commanded());
+    s.object_grasped(physics.object_grasped(0));
+    s.objects().clear();
+    for (int i = 0; i < physics.object_count(); ++i) {
+      msg::BodyState b;
+      b.id(physics.object_spec(i).id);
+      b.pose(dds::to_msg(physics.object_pose(i)));
+      b.is_target(i == 0);
+      s.objects().push_back(b);
+    }
+    s.receptacles().clear();
+    for (int i = 0; i < physics.receptacle_count(); ++i) {
+      msg::BodyState b;
+      b.id(physics.receptacle_spec(i).id);
+      b.pose(dds::to_msg(physics.receptacle_pose(i)));
+      b.is_target(i == 0);
+      s.receptacles().push_back(b);
+    }
+    if (!states_.write(s)) spdlog::error("episode {} step {}: sim state not published", episode_id, step);
+  }
+
+  // A STOP for this episode arrived (checked between steps).
+  bool stop_requested(uint64_t episode_id) {
+    msg::EpisodeCommand c;
+    while (commands_.try_take(c))
+      if (c.kind() == msg::STOP && c.episode_id() == episode_id) return true;
+    return false;
+  }
+
+  // Lockstep needs a policy: a reader of observations or sim state and a writer of actions.
+  bool wait_for_policy() {
+    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                             std::chrono::duration<double>(options_.action_timeout_s));
+    while (actions_.matched() < 1 || observations_.matched() + states_.matched() < 1) {
+      if (Clock::now() > deadline || shutdown_requested()) return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return true;
+  }
+
+  // Lockstep: the action answering (episode, step), or nullopt after the timeout.
+  bool wait_for_action(uint64_t episode_id, uint32_t step, sim::Action* out) {
+    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                             std::chrono::duration<double>(options_.action_timeout_s));
+    msg::Action a;
+    while (!shutdown_requested()) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
+      if (left.count() <= 0) return false;
+      if (!actions_.take(a, std::min(left, std::chrono::milliseconds(100)))) continue;
+      if (a.episode_id() != episode_id || a.step() != step) {
+        ++stale_actions_;  // an answer to another episode or step (late, duplicate, foreign)
+        continue;
+      }
+      for (int d = 0; d < sim::kActionDims; ++d) out->values[d] = a.action()[d];
+      return true;
+    }
+    return false;
+  }
+
+  // Realtime: the newest action of this episode that arrived so far, if any.
+  bool newest_action(uint64_t episode_id, uint32_t step, sim::Action* out) {
+    msg::Action a;
+    bool got = false;
+    while (actions_.try_take(a)) {
+      if (a.episode_id() != episode_id || a.step() > step) {
+        ++stale_actions_;
+        continue;
+      }
+      for (int d = 0; d < sim::kActionDims; ++d) out->values[d] = a.action()[d];
+      got = true;
+    }
+    return got;
+  }
+
+  void run_episode(const msg::EpisodeCommand& c) {
+    const uint64_t id = c.episode_id();
+    const std::string task = c.task().to_string();
+    const bool lockstep = c.mode() == msg::LOCKSTEP;
+    const uint32_t horizon = c.horizon_steps();
+    if (horizon == 0 || horizon > static_cast<uint32_t>(options_.max_horizon_steps)) {
+      publish_status(c, msg::FAILED, 0, false, "horizon_steps " + std::to_string(horizon) + " outside 1.." +
+                                                   std::to_string(options_.max_horizon_steps));
+      return;
+    }
+    try {
+      env_.reset(task, c.seed());
+    } catch (const std::exception& e) {
+      spdlog::warn("episode {}: cannot start: {}", id, e.what());
+      publish_status(c, msg::FAILED, 0, false, e.what());
+      return;
+    }
+    spdlog::info("episode {}: task {} seed {} {} \"{}\"", id, task, c.seed(), lockstep ? "lockstep" : "realtime",
+                 env_.instruction());
+    if (lockstep && !wait_for_policy()) {
+      const std::string why = "no policy joined within " + std::to_string(options_.action_timeout_s) + " s";
+      spdlog::warn("episode {}: {}", id, why);
+      publish_status(c, msg::FAILED, 0, false, why);
+      return;
+    }
+    publish_status(c, msg::RUNNING, 0, false, "");
+    // Drop actions left over from an earlier episode.
+    msg::Action leftover;
+    while (actions_.try_take(leftover)) ++stale_actions_;
+
+    const auto start = Clock::now();
+    sim::Action action;
+    action.values[6] = 1.0;  // realtime: hold with the gripper open until the first action
+    for (uint32_t t = 0; t < horizon; ++t) {
+      publish_observation(id, t);
+      if (shutdown_requested() || stop_requested(id)) {
+        publish_status(c, msg::FAILED, t, false, "stopped at step " + std::to_string(t));
+        return;
+      }
+      if (lockstep) {
+        if (!wait_for_action(id, t, &action)) {
+          const std::string why = "no action for step " + std::to_string(t) + " within " +
+                                  std::to_string(options_.action_timeout_s) + " s (lockstep)";
+          spdlog::warn("episode {}: {}", id, why);
+          publish_status(c, msg::FAILED, t, false, why);
+          return;
+        }
+      } else {
+        std::this_thread::sleep_until(start + std::chrono::duration_cast<Clock::duration>(
+                                                  std::chrono::duration<double>(sim::kControlDtS * (t + 1))));
+        sim::Action newest = action;
+        if (newest_action(id, t, &newest)) {
+          action = newest;
+        } else {
+          for (int d = 0; d < 6; ++d) action.values[d] = 0.0;  // hold the target, keep the gripper
+        }
+      }
+      try {
+        env_.step(action);
+      } catch (const std::exception& e) {  // a non-finite action slipped through: refuse it, hold
+        spdlog::warn("episode {} step {}: action refused: {}", id, t, e.what());
+        env_.step(sim::Action{});
+      }
+    }
+    publish_observation(id, horizon);
+    const sim::SuccessCheck check = env_.check_success();
+    spdlog::info("episode {}: {} ({})", id, check.success ? "success" : "failure",
+                 check.success ? "success" : check.reason);
+    publish_status(c, msg::FINISHED, horizon, check.success, check.success ? "success" : check.reason);
+  }
+
+  Options options_;
+  sim::Env env_;
+  dds::Participant participant_;
+  dds::Writer<msg::Observation> observations_;
+  dds::Writer<msg::SimState> states_;
+  dds::Writer<msg::EpisodeStatus> statuses_;
+  dds::Reader<msg::EpisodeCommand> commands_;
+  dds::Reader<msg::Action> actions_;
+  msg::SimState state_ = dds::make_sample<msg::SimState>();
+  std::set<uint64_t> finished_;
+  uint64_t stale_actions_ = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ttvla::init_logging("ttvla-sim");
+  Options options;
+  CLI::App app{"ttvla-sim: the simulated pick-and-place cell as a DDS participant"};
+  app.add_option("--catalog", options.catalog, "asset catalog (YAML)")->capture_default_str();
+  app.add_option("--tasks", options.tasks, "task suite (YAML)")->capture_default_str();
+  app.add_option("--action-timeout", options.action_timeout_s, "lockstep: seconds to wait for an action")
+      ->capture_default_str()->check(CLI::PositiveNumber);
+  CLI11_PARSE(app, argc, argv);
+  ttvla::install_shutdown_handlers();
+  try {
+    const auto catalog = ttvla::sim::load_catalog(options.catalog);
+    const auto suite = ttvla::sim::TaskSuite::load(options.tasks);
+    SimService service(options, catalog, suite);
+    service.run();
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+    return 2;
+  }
+  return 0;
+}
