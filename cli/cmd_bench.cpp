@@ -1,0 +1,162 @@
+// `ttvla bench sim`: the cell's speed figures, all measured in one run, printed and written as
+// JSON, with the machine's floor (memcpy of one frame) next to them so figures read as ratios.
+//   physics_substeps_per_s  ODE substeps per second during expert episodes (no rendering)
+//   render_ms_p50           one 640x480 frame, both passes (colour + segmentation), readback included
+//   env_step_ms_p50         physics + render + publishing Observation and SimState, per control step
+//   obs_latency_us_p50      one Observation from this process to another (one-way, ping-pong / 2)
+//   frame_memcpy_us         memcpy of one 921,600-byte frame (the floor)
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+#include <fstream>
+#include <memory>
+#include <thread>
+
+#include <unistd.h>
+
+#include "commands.h"
+#include "process.h"
+#include "ttvla/dds/endpoint.h"
+#include "ttvla/dds/latency.h"
+#include "ttvla/dds/participant.h"
+#include "ttvla/sim/env.h"
+
+namespace ttvla::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * (v.size() - 1);
+  const size_t lo = static_cast<size_t>(pos);
+  const size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (v[hi] - v[lo]) * (pos - lo);
+}
+
+struct BenchOptions {
+  CellFiles files;
+  std::string what;
+  std::string json_path;
+  int episodes = 3;
+};
+
+double measure_frame_memcpy_us() {
+  std::vector<uint8_t> src(640 * 480 * 3, 7), dst(src.size());
+  std::vector<double> us;
+  for (int i = 0; i < 400; ++i) {
+    src[i] = static_cast<uint8_t>(i);
+    const auto t0 = Clock::now();
+    std::memcpy(dst.data(), src.data(), src.size());
+    us.push_back(std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+    if (dst[i] != src[i]) std::abort();  // keeps the copy observable
+  }
+  return percentile(us, 0.5);
+}
+
+void run_bench_sim(const BenchOptions& o) {
+  const sim::Catalog catalog = sim::load_catalog(o.files.catalog);
+  const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
+  nlohmann::json j;
+  j["bench"] = "sim";
+  j["frame_memcpy_us"] = measure_frame_memcpy_us();
+
+  // Physics alone: expert episodes without rendering.
+  {
+    sim::EnvOptions options;
+    options.render = false;
+    sim::Env env(catalog, suite, options);
+    std::vector<double> physics_ms;
+    for (int e = 0; e < o.episodes; ++e) {
+      env.reset("training", 1000 + e);
+      sim::ScriptedExpert expert;
+      while (!env.done()) {
+        env.step(expert.act(env.expert_input()));
+        physics_ms.push_back(env.last_timing().physics_ms);
+      }
+    }
+    j["physics_ms_per_control_step_p50"] = percentile(physics_ms, 0.5);
+    j["physics_substeps_per_s"] = sim::kSubstepsPerControl / (percentile(physics_ms, 0.5) / 1000.0);
+  }
+
+  // The full control step, publishing every frame to a subscriber in another process (the
+  // latency echo, which reads the ping topic).
+  const std::string echo = dds::find_latency_echo_executable();
+  if (echo.empty()) throw std::runtime_error("ttvla-dds-latency not found next to ttvla (build it)");
+  {
+    dds::LatencyOptions peer_options;
+    peer_options.domain_id = dds::domain_id_from_env(100 + getpid() % 100);
+    peer_options.partition = "ttvla-bench-" + std::to_string(getpid());
+    const std::string log = "/tmp/ttvla-bench-peer-" + std::to_string(getpid()) + ".log";
+    ChildProcess peer(echo, dds::latency_echo_arguments(peer_options), log);
+    sim::Env env(catalog, suite);
+    dds::Participant participant(
+        {.name = "ttvla-bench", .domain_id = peer_options.domain_id, .partition = peer_options.partition});
+    dds::EndpointOptions ping;
+    ping.topic = "ttvla/bench/observation_ping";
+    dds::Writer<msg::Observation> observations(participant, ping);
+    dds::Writer<msg::SimState> states(participant);
+    if (!observations.wait_for_matched(1, std::chrono::seconds(20)))
+      throw std::runtime_error("the subscriber process did not match (log: " + log + ")");
+    std::vector<double> render_ms, step_ms;
+    msg::SimState& state = states.sample();
+    for (int e = 0; e < o.episodes; ++e) {
+      env.reset(e % 2 ? "dist_recep" : "training", 2000 + e);
+      sim::ScriptedExpert expert;
+      while (!env.done()) {
+        const auto t0 = Clock::now();
+        env.step(expert.act(env.expert_input()));
+        msg::Observation& obs = observations.sample();
+        obs.episode_id(1);
+        obs.step(env.step_index());
+        obs.width(env.width());
+        obs.height(env.height());
+        obs.instruction(env.instruction());
+        obs.pixels().assign(env.rgb().begin(), env.rgb().end());
+        obs.proprio() = env.proprio();
+        if (!observations.write(obs)) throw std::runtime_error("observation write failed");
+        state.episode_id(1);
+        state.step(env.step_index());
+        if (!states.write(state)) throw std::runtime_error("sim state write failed");
+        step_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+        render_ms.push_back(env.last_timing().render_ms);
+      }
+    }
+    j["render_ms_p50"] = percentile(render_ms, 0.5);
+    j["render_ms_p99"] = percentile(render_ms, 0.99);
+    j["env_step_ms_p50"] = percentile(step_ms, 0.5);
+    j["env_step_ms_p99"] = percentile(step_ms, 0.99);
+  }
+  {
+    dds::LatencyOptions latency_options;
+    latency_options.samples = 500;
+    latency_options.echo_executable = echo;
+    latency_options.domain_id = dds::domain_id_from_env(100 + getpid() % 100);
+    const dds::LatencyResult latency = dds::measure_observation_latency(latency_options);
+    j["obs_latency_us_p50"] = latency.one_way_us.p50;
+    j["obs_latency_us_p99"] = latency.one_way_us.p99;
+    j["obs_latency_data_sharing"] = latency.data_sharing;
+  }
+  j["render_ms_per_frame_memcpy"] = j["render_ms_p50"].get<double>() * 1000.0 / j["frame_memcpy_us"].get<double>();
+  j["obs_latency_per_frame_memcpy"] = j["obs_latency_us_p50"].get<double>() / j["frame_memcpy_us"].get<double>();
+  j["targets"] = {{"env_step_ms_p50", 10.0}, {"obs_latency_us_p50", 1000.0}};
+  std::printf("%s\n", j.dump(2).c_str());
+  if (!o.json_path.empty()) std::ofstream(o.json_path) << j.dump(2) << "\n";
+}
+
+}  // namespace
+
+void add_bench_command(CLI::App& app) {
+  auto opts = std::make_shared<BenchOptions>();
+  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim)");
+  opts->files.add_options(cmd);
+  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim"}));
+  cmd->add_option("--json", opts->json_path, "also write the figures to this JSON file");
+  cmd->add_option("--episodes", opts->episodes, "expert episodes per measurement")->capture_default_str();
+  cmd->callback([opts] { run_bench_sim(*opts); });
+}
+
+}  // namespace ttvla::cli
