@@ -1,0 +1,165 @@
+// ttvla-sim and ttvla-expert as separate processes: determinism across processes, the lockstep
+// timeout, bad episode commands, and a short expert episode through DDS.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "ttvla/dds/endpoint.h"
+#include "ttvla/dds/shm.h"
+
+extern char** environ;
+
+using namespace ttvla;
+using namespace std::chrono_literals;
+
+namespace {
+
+// A service process for the duration of a test; SIGTERM + reap on destruction.
+class Service {
+ public:
+  explicit Service(const std::string& name, std::vector<std::string> args = {}) {
+    const std::string path = std::string(TTVLA_BINARY_DIR) + "/bin/" + name;
+    std::vector<char*> argv{const_cast<char*>(path.c_str())};
+    for (auto& a : args_ = std::move(args)) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    EXPECT_EQ(posix_spawn(&pid_, path.c_str(), nullptr, nullptr, argv.data(), environ), 0) << path;
+  }
+  ~Service() {
+    if (pid_ <= 0) return;
+    kill(pid_, SIGTERM);
+    int status = 0;
+    for (int i = 0; i < 300 && waitpid(pid_, &status, WNOHANG) == 0; ++i) std::this_thread::sleep_for(10ms);
+    if (waitpid(pid_, &status, WNOHANG) == 0) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, &status, 0);
+    }
+  }
+
+ private:
+  pid_t pid_ = -1;
+  std::vector<std::string> args_;
+};
+
+// Each test runs in a domain of its own so tests (and parallel ctest jobs) never cross-talk.
+class SimServiceTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dds::clean_shared_memory();
+    const char* base = std::getenv("TTVLA_DOMAIN_BASE");
+    domain_ = (base ? std::atoi(base) : 40) + 1 + static_cast<int>(getpid() % 50);
+    setenv("TTVLA_DOMAIN", std::to_string(domain_).c_str(), 1);
+  }
+  int domain_ = 0;
+};
+
+uint64_t fnv1a(const std::vector<uint8_t>& bytes, uint64_t h = 1469598103934665603ULL) {
+  for (uint8_t b : bytes) h = (h ^ b) * 1099511628211ULL;
+  return h;
+}
+
+msg::EpisodeCommand start_command(uint64_t id, const std::string& task, uint64_t seed, uint32_t horizon) {
+  auto c = dds::make_sample<msg::EpisodeCommand>();
+  c.episode_id(id);
+  c.suite("test");
+  c.task(task);
+  c.seed(seed);
+  c.mode(msg::LOCKSTEP);
+  c.horizon_steps(horizon);
+  c.kind(msg::START);
+  return c;
+}
+
+// Waits for the FINISHED or FAILED status of `id`.
+bool final_status(dds::Reader<msg::EpisodeStatus>& statuses, uint64_t id, msg::EpisodeStatus* out,
+                  std::chrono::seconds timeout) {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (!statuses.take(*out, 200ms)) continue;
+    if (out->episode_id() == id && (out->state() == msg::FINISHED || out->state() == msg::FAILED)) return true;
+  }
+  return false;
+}
+
+// Runs one expert episode through a fresh sim + expert pair of processes and hashes every
+// observation frame it publishes.
+uint64_t episode_hash(uint64_t seed, uint32_t horizon, int* frames) {
+  Service sim("ttvla-sim");
+  Service expert("ttvla-expert");
+  dds::Participant participant({.name = "test"});
+  dds::Writer<msg::EpisodeCommand> commands(participant);
+  dds::Reader<msg::EpisodeStatus> statuses(participant);
+  dds::Reader<msg::Observation> observations(participant);
+  EXPECT_TRUE(commands.wait_for_matched(1, 30s));
+  EXPECT_TRUE(observations.wait_for_matched(1, 30s));
+  EXPECT_TRUE(commands.write(start_command(7, "training", seed, horizon)));
+  uint64_t h = 1469598103934665603ULL;
+  *frames = 0;
+  msg::Observation o;
+  msg::EpisodeStatus s;
+  const auto deadline = std::chrono::steady_clock::now() + 60s;
+  while (*frames < static_cast<int>(horizon) + 1 && std::chrono::steady_clock::now() < deadline) {
+    if (!observations.take(o, 200ms)) continue;
+    EXPECT_EQ(o.step(), static_cast<uint32_t>(*frames)) << "frames arrive in order, none lost";
+    h = fnv1a(o.pixels(), h);
+    ++*frames;
+  }
+  EXPECT_TRUE(final_status(statuses, 7, &s, 30s));
+  EXPECT_EQ(s.state(), msg::FINISHED) << s.reason().to_string();
+  return h;
+}
+
+}  // namespace
+
+TEST_F(SimServiceTest, SameSeedGivesIdenticalObservationBytesInSeparateProcesses) {
+  int frames_a = 0, frames_b = 0;
+  const uint64_t a = episode_hash(5, 12, &frames_a);
+  const uint64_t b = episode_hash(5, 12, &frames_b);
+  EXPECT_EQ(frames_a, 13);
+  EXPECT_EQ(frames_b, 13);
+  EXPECT_EQ(a, b);
+}
+
+TEST_F(SimServiceTest, MissingActionEndsTheEpisodeWithAReason) {
+  Service sim("ttvla-sim", {"--action-timeout", "1"});
+  dds::Participant participant({.name = "silent-policy"});
+  dds::Writer<msg::EpisodeCommand> commands(participant);
+  dds::Reader<msg::EpisodeStatus> statuses(participant);
+  dds::Reader<msg::SimState> states(participant);  // looks like a policy ...
+  dds::Writer<msg::Action> actions(participant);   // ... that never answers
+  ASSERT_TRUE(commands.wait_for_matched(1, 30s));
+  ASSERT_TRUE(actions.wait_for_matched(1, 30s));
+  ASSERT_TRUE(commands.write(start_command(11, "training", 1, 20)));
+  msg::EpisodeStatus s;
+  ASSERT_TRUE(final_status(statuses, 11, &s, 30s));
+  EXPECT_EQ(s.state(), msg::FAILED);
+  EXPECT_NE(s.reason().to_string().find("no action for step 0"), std::string::npos) << s.reason().to_string();
+}
+
+TEST_F(SimServiceTest, BadCommandsFailWithAReasonAndTheServiceGoesOn) {
+  Service sim("ttvla-sim");
+  Service expert("ttvla-expert");
+  dds::Participant participant({.name = "test"});
+  dds::Writer<msg::EpisodeCommand> commands(participant);
+  dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ASSERT_TRUE(commands.wait_for_matched(1, 30s));
+  msg::EpisodeStatus s;
+  ASSERT_TRUE(commands.write(start_command(21, "no_such_task", 1, 10)));
+  ASSERT_TRUE(final_status(statuses, 21, &s, 30s));
+  EXPECT_EQ(s.state(), msg::FAILED);
+  EXPECT_NE(s.reason().to_string().find("no_such_task"), std::string::npos) << s.reason().to_string();
+  ASSERT_TRUE(commands.write(start_command(22, "training", 1, 5000)));
+  ASSERT_TRUE(final_status(statuses, 22, &s, 30s));
+  EXPECT_EQ(s.state(), msg::FAILED);
+  EXPECT_NE(s.reason().to_string().find("horizon"), std::string::npos) << s.reason().to_string();
+  // Still serving.
+  ASSERT_TRUE(commands.write(start_command(23, "training", 1, 5)));
+  ASSERT_TRUE(final_status(statuses, 23, &s, 60s));
+  EXPECT_EQ(s.state(), msg::FINISHED) << s.reason().to_string();
+}
