@@ -385,6 +385,12 @@
           <kind>KEEP_LAST</kind>
           <depth>1</depth>
         </historyQos>
+        <resourceLimitsQos>
+          <max_samples>1</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>1</max_samples_per_instance>
+          <allocated_samples>1</allocated_samples>
+        </resourceLimitsQos>
       </topic>
       <qos>
         <reliability>
@@ -404,6 +410,12 @@
           <kind>KEEP_LAST</kind>
           <depth>1</depth>
         </historyQos>
+        <resourceLimitsQos>
+          <max_samples>1</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>1</max_samples_per_instance>
+          <allocated_samples>1</allocated_samples>
+        </resourceLimitsQos>
       </topic>
       <qos>
         <reliability>
@@ -426,6 +438,12 @@
           <kind>KEEP_LAST</kind>
           <depth>32</depth>
         </historyQos>
+        <resourceLimitsQos>
+          <max_samples>32</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>32</max_samples_per_instance>
+          <allocated_samples>32</allocated_samples>
+        </resourceLimitsQos>
       </topic>
       <qos>
         <reliability>
@@ -445,6 +463,12 @@
           <kind>KEEP_LAST</kind>
           <depth>32</depth>
         </historyQos>
+        <resourceLimitsQos>
+          <max_samples>32</max_samples>
+          <max_instances>1</max_instances>
+          <max_samples_per_instance>32</max_samples_per_instance>
+          <allocated_samples>32</allocated_samples>
+        </resourceLimitsQos>
       </topic>
       <qos>
         <reliability>
