@@ -5,11 +5,18 @@
 
 #include <Eigen/Geometry>
 #include <string>
+#include <vector>
 
 #include "ttvla/sim/catalog.h"
 #include "ttvla/sim/types.h"
 
 namespace ttvla::sim {
+
+// Another object on the table, which the expert keeps its fingers away from and carries over.
+struct ExpertObstacle {
+  Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
+  CollisionShape shape;
+};
 
 // What the expert sees: everything comes from the simulator's state (the SimState topic).
 struct ExpertInput {
@@ -21,14 +28,17 @@ struct ExpertInput {
   CollisionShape object_shape;
   Eigen::Isometry3d receptacle_pose = Eigen::Isometry3d::Identity();
   CollisionShape receptacle_shape;
+  std::vector<ExpertObstacle> obstacles;  // optional: the other objects
 };
 
 struct ExpertParams {
-  double approach_height_m = 0.08;   // above the grasp point before descending
-  double carry_height_m = 0.10;      // lift above the table while carrying
-  double max_step_m = 0.04;          // per control step
+  double approach_height_m = 0.06;   // above the grasp point before descending
+  double carry_height_m = 0.04;      // object bottom above the receptacle top / obstacles while carrying
+  double place_height_m = 0.006;     // object bottom above the receptacle top when released
+  double max_step_m = 0.04;          // per control step (the cell clamps at kMaxTranslationPerStepM)
   double max_rotation_step_rad = 0.4;
-  double position_tolerance_m = 0.006;
+  double position_tolerance_m = 0.004;
+  double rotation_tolerance_rad = 0.05;
 };
 
 class ScriptedExpert {
@@ -41,9 +51,12 @@ class ScriptedExpert {
   const std::string& phase() const;
 
  private:
+  void set_phase(const char* phase);
+
   ExpertParams params_;
   std::string phase_;
-  int phase_steps_ = 0;
+  int phase_steps_ = 0;   // steps spent in the current phase
+  int lost_steps_ = 0;    // consecutive steps without a grasp while carrying
 };
 
 }  // namespace ttvla::sim

@@ -20,12 +20,19 @@ namespace ttvla::sim {
 struct PhysicsParams {
   double gravity_mps2 = -9.81;
   double grip_force_n = 40.0;        // jaw closing motor force
-  double contact_mu = 1.5;           // with dContactApprox1 (mu is a coefficient, not newtons)
+  double contact_mu = 1.5;           // finger pads and arm links; with dContactApprox1 (a coefficient)
+  double table_friction = 1.0;       // pairs use mu = sqrt(friction_a * friction_b)
   double soft_cfm = 1e-4;
   double soft_erp = 0.2;
-  double rolling_friction = 0.002;   // on object-support contacts, so round objects stay put
-  int max_contacts = 8;
+  double rolling_friction = 0.002;   // (m) on object-support contacts, so round objects stay put
+  int max_contacts = 8;              // asked from the collider per geom pair
+  int kept_contacts = 4;             // kept per pair (the most spread-out ones)
   double joint_speed_limit_radps = 3.0;  // joint controllers' velocity limit
+  double motion_time_s = 0.16;       // a joint move towards a new IK goal takes at least this
+  double jaw_speed_mps = 0.25;       // closing / opening speed of the jaw motor
+  double jaw_open_force_n = 20.0;
+  double jaw_centering_force_n = 30.0;  // finger A's servo to the palm centre
+  double max_opening_m = 0.075;
 };
 
 // One robot link as the renderer draws it: a primitive and its world pose.
@@ -56,7 +63,9 @@ class PhysicsWorld {
   void settle(int substeps);
 
   // Applies one control action: moves the EE target (clamped per step and to the workspace) and
-  // sets the gripper command. Call step_control() afterwards.
+  // sets the gripper command. Call step_control() afterwards. Translation is clamped to
+  // kMaxTranslationPerStepM (norm), rotation to kMaxRotationPerStepRad (angle); the target is kept
+  // in the reachable workspace (wrist within reach, tilt from top-down <= ~69 deg, bounded yaw).
   void apply_action(const Action& action);
   // kSubstepsPerControl physics substeps of kPhysicsDtS.
   void step_control();
@@ -65,11 +74,14 @@ class PhysicsWorld {
   void teleport_object(int object, double x_m, double y_m, double yaw_rad);
 
   // --- state ---
-  Eigen::Isometry3d ee_pose() const;    // measured grasp-centre frame (z along the fingers, down)
+  // Measured grasp-centre frame: z along the fingers (down when top-down), y the jaw axis.
+  Eigen::Isometry3d ee_pose() const;
   Eigen::Isometry3d ee_target() const;  // the target that actions move
   std::array<double, kJointCount> joint_positions_rad() const;
   double gripper_opening_m() const;     // distance between the finger pads
   bool gripper_close_commanded() const;
+  // Quaternion sign chosen in the hemisphere of the home orientation (qx >= 0 when top-down),
+  // so top-down poses do not flip sign.
   Proprio proprio() const;
 
   int object_count() const;
@@ -85,6 +97,21 @@ class PhysicsWorld {
   bool object_touches_gripper(int object) const;
   // Both fingers touch the object and the jaw is closed on it (contact force measured).
   bool object_grasped(int object) const;
+  // Smaller of the two fingers' normal contact forces on the object in the last substep.
+  double object_grip_force_n(int object) const;
+  // The cell's success test: object centre within the receptacle's largest horizontal
+  // half-extent + 1 cm in xy, at most 5 cm above its top, touching it, released (gripper open
+  // and not touching the object).
+  bool object_placed_on(int object, int receptacle) const;
+  // Top surface height of a receptacle (its placing surface).
+  double receptacle_top_z_m(int receptacle) const;
+
+  // Substeps run since construction (for benchmarks).
+  long long substeps_run() const;
+
+  // The home pose of the arm (before Robot Pose offsets) and its grasp-centre pose.
+  static std::array<double, kJointCount> home_joint_positions_rad();
+  static Eigen::Isometry3d home_ee_pose();
 
   std::vector<LinkVisual> robot_visuals() const;
 
