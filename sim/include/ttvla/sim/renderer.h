@@ -29,8 +29,10 @@ struct MeshData {
 // Loads a mesh file through assimp (OBJ, STL, glTF, ...), triangulated, with normals, scaled.
 // Throws std::runtime_error naming the file on failure.
 MeshData load_mesh(const std::string& path, double scale = 1.0);
-// Primitive meshes matching CollisionShape conventions (centred, cylinders along shape.axis).
-MeshData make_primitive_mesh(const CollisionShape& shape, int segments = 24);
+// Primitive meshes matching CollisionShape conventions (centred, cylinders along shape.axis),
+// outward counter-clockwise triangles. uv_tile_m > 0: box faces get texture coordinates in
+// metres / uv_tile_m (a texture repeating every uv_tile_m, e.g. a table top); 0: each face 0..1.
+MeshData make_primitive_mesh(const CollisionShape& shape, int segments = 24, double uv_tile_m = 0.0);
 
 // Pinhole camera with OpenCV conventions: x right, y down, z forward (optical axis).
 struct CameraIntrinsics {
