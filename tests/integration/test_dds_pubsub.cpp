@@ -5,6 +5,7 @@
 
 #include <fastdds/dds/domain/DomainParticipant.hpp>
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/core/status/PublicationMatchedStatus.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
 #include <fastdds/dds/publisher/Publisher.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
@@ -111,7 +112,17 @@ class RawObservationWriter {
     fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
   }
   bool write(msg::Observation& o) { return writer_->write(&o); }
-  fdds::DataWriter* writer() { return writer_; }
+  // Matching is per side: samples written before *this* writer matched the reader are not sent.
+  bool wait_for_matched(std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    fdds::PublicationMatchedStatus status;
+    while (std::chrono::steady_clock::now() < deadline) {
+      writer_->get_publication_matched_status(status);
+      if (status.current_count > 0) return true;
+      std::this_thread::sleep_for(5ms);
+    }
+    return false;
+  }
 
  private:
   fdds::DomainParticipant* participant_ = nullptr;
@@ -251,6 +262,7 @@ TEST_F(DdsPubSub, InvalidSamplesAreCountedByReasonAndNeverDelivered) {
   Reader<msg::Observation> reader(inference);
   RawObservationWriter foreign(domain_, partition_);
   ASSERT_TRUE(reader.wait_for_matched(1, 5s));
+  ASSERT_TRUE(foreign.wait_for_matched(5s));
 
   msg::Observation bad_pixels = make_sample<msg::Observation>();
   bad_pixels.width(4);

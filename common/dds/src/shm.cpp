@@ -7,6 +7,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -21,6 +22,13 @@ namespace {
 bool starts_with(const std::string& s, const std::string& prefix) { return s.compare(0, prefix.size(), prefix) == 0; }
 bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+// "fastrtps_port7411" (the port itself, not its lock or semaphore).
+bool is_port_name(const std::string& name) {
+  const std::string prefix = "fastrtps_port";
+  return starts_with(name, prefix) && name.size() > prefix.size() &&
+         name.find_first_not_of("0123456789", prefix.size()) == std::string::npos;
 }
 
 // True when some process holds a lock on `path` (flock locks of other open files conflict even
@@ -80,6 +88,7 @@ ShmCleanResult clean_shared_memory(const std::string& directory) {
   std::vector<std::string> names;
   for (const auto& entry : fs::directory_iterator(directory, ec)) names.push_back(entry.path().filename().string());
   if (ec) return result;
+  std::sort(names.begin(), names.end());
 
   std::set<unsigned> live;
   bool live_known = false;
@@ -96,6 +105,12 @@ ShmCleanResult clean_shared_memory(const std::string& directory) {
       remove_file(dir / base, result);
       remove_file(lock, result);
       if (starts_with(base, "fastrtps_port")) remove_file(dir / ("sem." + base + "_mutex"), result);
+    } else if (is_port_name(name) && !std::binary_search(names.begin(), names.end(), name + "_el")) {
+      // A port whose last listener exited (Fast DDS removes the lock but leaves the port and its
+      // semaphore): nobody listens on it, since every live listener holds the port's lock.
+      if (is_young(dir / name)) continue;
+      remove_file(dir / name, result);
+      remove_file(dir / ("sem." + name + "_mutex"), result);
     } else if (starts_with(name, "fast_datasharing_")) {
       unsigned bits = 0;
       if (!datasharing_pid_bits(name, bits) || is_young(dir / name)) continue;

@@ -70,6 +70,15 @@ TEST_F(ShmClean, RemovesUnlockedSegmentsAndPortsWithTheirLocks) {
   EXPECT_TRUE(fs::is_empty(dir_));
 }
 
+TEST_F(ShmClean, RemovesOrphanPortsLeftByAnExitedListener) {
+  make("fastrtps_port26660");
+  make("sem.fastrtps_port26660_mutex");
+  make("fastrtps_port26661", false);  // just created: its lock may follow
+  const auto result = clean_shared_memory(dir_.string());
+  EXPECT_EQ(result.removed_files.size(), 2u);
+  EXPECT_TRUE(fs::exists(dir_ / "fastrtps_port26661"));
+}
+
 TEST_F(ShmClean, KeepsSegmentsWhoseLockIsHeld) {
   make("fastrtps_fedcba9876543210");
   const fs::path lock = make("fastrtps_fedcba9876543210_el");

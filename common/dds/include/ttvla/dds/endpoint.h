@@ -73,7 +73,9 @@ class Writer {
   // allocation per call.
   T& sample();
 
-  // Blocks until at least `count` readers are matched or `timeout` passes; returns whether they are.
+  // Blocks until at least `count` readers are matched or `timeout` passes; returns whether they
+  // are. Matching is per side: a VOLATILE sample reaches only readers matched by *this writer*
+  // when it is written (a reader seeing the writer first is not enough).
   bool wait_for_matched(size_t count, std::chrono::milliseconds timeout) const;
   size_t matched() const;
 

@@ -20,6 +20,7 @@ struct ShmCleanResult {
 //  * fastrtps_<id> segments and fastrtps_port<N> ports whose "_el" lock file no live process
 //    holds (the check `fastdds shm clean` makes; locks younger than 2 s are left alone so that a
 //    starting process is never raced), with their lock and semaphore files;
+//  * fastrtps_port<N> ports without a lock file (their last listener exited), and their semaphore;
 //  * fast_datasharing_<guid>_<entity> pools whose writer's process (the pid in the GUID prefix)
 //    no longer exists.
 // Never throws; files it cannot inspect are left alone.
