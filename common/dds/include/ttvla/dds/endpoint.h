@@ -66,6 +66,7 @@ class Writer {
 
   // Validates and publishes; false (logged, counted in reject_count()) when the sample is invalid
   // or DDS refused it. Plain types (Action) are written through a loan of the writer's pool.
+  // Thread-safe (sample() is a single object: fill it from one thread at a time).
   [[nodiscard]] bool write(const T& sample);
 
   // A reusable sample owned by the writer with schema_version set and, for Observation, pixel
@@ -83,7 +84,9 @@ class Writer {
   uint64_t reject_count() const;
   std::map<std::string, uint64_t> rejects_by_reason() const;
   const std::string& topic() const;
-  bool data_sharing() const;  // whether data sharing is on for this writer (after AUTOMATIC)
+  // Whether data sharing is enabled for this writer (bounded type, not turned off); with
+  // AUTOMATIC it is used for readers on this host and the transports serve the others.
+  bool data_sharing() const;
 
  private:
   struct Impl;
