@@ -208,6 +208,7 @@ ExpertInput expert_input(const PhysicsWorld& w) {
   in.receptacle_pose = w.receptacle_pose(0);
   in.receptacle_shape = w.receptacle_spec(0).shape;
   for (int o = 1; o < w.object_count(); ++o) in.obstacles.push_back({w.object_pose(o), w.object_spec(o).shape});
+  for (int r = 1; r < w.receptacle_count(); ++r) in.obstacles.push_back({w.receptacle_pose(r), w.receptacle_spec(r).shape});
   return in;
 }
 
@@ -276,6 +277,20 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
   for (size_t r = 0; r < recs.size(); ++r) world.add_receptacle(*recs[r], rec_at[r].xy.x(), rec_at[r].xy.y(), rec_at[r].yaw);
   for (size_t o = 0; o < objs.size(); ++o) world.add_object(*objs[o], obj_at[o].xy.x(), obj_at[o].xy.y(), obj_at[o].yaw);
   world.settle(50);
+  if (trace) {
+    for (int r = 0; r < world.receptacle_count(); ++r)
+      std::printf("receptacle %d %s at (%.3f %.3f) top %.3f half (%.3f %.3f %.3f)\n", r, world.receptacle_spec(r).id.c_str(),
+                  world.receptacle_pose(r).translation().x(), world.receptacle_pose(r).translation().y(),
+                  world.receptacle_top_z_m(r), world.receptacle_spec(r).shape.half_extents_m().x(),
+                  world.receptacle_spec(r).shape.half_extents_m().y(), world.receptacle_spec(r).shape.half_extents_m().z());
+    for (int o = 0; o < world.object_count(); ++o) {
+      const Eigen::Isometry3d p = world.object_pose(o);
+      const Eigen::Vector3d h = world.object_spec(o).shape.half_extents_m();
+      std::printf("object %d %s at (%.3f %.3f %.3f) yaw %.2f half (%.3f %.3f %.3f) mass %.3f\n", o, world.object_spec(o).id.c_str(),
+                  p.translation().x(), p.translation().y(), p.translation().z(), std::atan2(p.linear()(1, 0), p.linear()(0, 0)),
+                  h.x(), h.y(), h.z(), world.object_spec(o).mass_kg);
+    }
+  }
   ScriptedExpert expert;
   Outcome out;
   for (int step = 0; step < horizon; ++step) {
@@ -291,7 +306,20 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
     }
     const auto t0 = std::chrono::steady_clock::now();
     world.apply_action(a);
-    world.step_control();
+    if (trace && std::getenv("TTVLA_TRACE_SUBSTEPS")) {
+      for (int k = 0; k < kSubstepsPerControl; ++k) {
+        world.settle(1);
+        if (k % 10 == 9)
+          std::printf("    sub %2d ee z %.4f open %.4f touch %d obj (%.4f %.4f %.4f) up (%.3f %.3f %.3f) f %.1f rec %d\n", k,
+                      world.ee_pose().translation().z(), world.gripper_opening_m(), world.object_touches_gripper(0),
+                      world.object_pose(0).translation().x(), world.object_pose(0).translation().y(),
+                      world.object_pose(0).translation().z(), world.object_pose(0).linear()(2, 0),
+                      world.object_pose(0).linear()(2, 1), world.object_pose(0).linear()(2, 2), world.object_grip_force_n(0),
+                      world.object_touches_receptacle(0, 0));
+      }
+    } else {
+      world.step_control();
+    }
     *physics_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (out.done_step < 0 && expert.phase() == "done" && world.object_placed_on(0, 0)) out.done_step = step + 1;
   }

@@ -22,6 +22,7 @@ constexpr double kGraspMinAboveBottomM = robot::kTipBelowGraspM + 0.002;
 constexpr double kGraspBelowTopM = robot::kPalmBehindGraspM - 0.01;  // palm stays 1 cm above the top
 constexpr double kOpenMarginM = 0.012;        // opening needed beyond the object's width to descend
 constexpr double kMaxYawFromRadialRad = M_PI / 2 + 0.6;
+constexpr double kOpenJawM = 0.075;           // PhysicsParams::max_opening_m
 
 double wrap_pi(double a) { return std::remainder(a, 2 * M_PI); }
 
@@ -54,6 +55,7 @@ struct Geometry {
   double grasp_z = 0.0;       // grasp-centre height for the grasp
   double grasp_yaw = 0.0;     // ee yaw of the chosen top-down grasp
   double grasp_width = 0.0;   // object's width across the jaw for that yaw
+  Eigen::Vector2d grasp_xy = Eigen::Vector2d::Zero();  // grasp centre (off the object's centre next to a blocker)
   Eigen::Vector3d receptacle_centre;
   double receptacle_top_z = 0.0;
   double receptacle_radius = 0.0;  // largest horizontal half-extent
@@ -74,10 +76,44 @@ double obstacle_top_near_path(const ExpertInput& in, const Eigen::Vector2d& a, c
   return top;
 }
 
+// Gap between an open finger pad centred at `finger` and an obstacle's footprint (negative:
+// overlap). Footprints: a disc for spheres and upright cylinders, else the yawed rectangle of the
+// local half-extents (obstacles are assumed upright).
+double finger_gap(const Eigen::Vector2d& finger, const ExpertObstacle& o) {
+  const double pad_half_diagonal = 0.5 * std::hypot(robot::kPadWidthM, robot::kPadThicknessM);
+  const Eigen::Vector2d d = finger - o.pose.translation().head<2>();
+  const CollisionShape& s = o.shape;
+  using Kind = CollisionShape::Kind;
+  if (s.kind == Kind::Sphere || (s.kind == Kind::Cylinder && s.axis == 'z'))
+    return d.norm() - s.radius_m - pad_half_diagonal;
+  const Eigen::Vector3d h = s.half_extents_m();
+  const double yaw = std::atan2(o.pose.linear()(1, 0), o.pose.linear()(0, 0));
+  const double c = std::cos(yaw), sn = std::sin(yaw);
+  const Eigen::Vector2d local(c * d.x() + sn * d.y(), -sn * d.x() + c * d.y());
+  const double ex = std::abs(local.x()) - h.x(), ey = std::abs(local.y()) - h.y();
+  const double outside = std::hypot(std::max(0.0, ex), std::max(0.0, ey));
+  const double inside = std::min(0.0, std::max(ex, ey));
+  return outside + inside - pad_half_diagonal;
+}
+
 // Chooses the grasp yaw: among directions whose width is within kJawWidthSlackM of the narrowest,
-// the one needing the least rotation from `current_yaw`, avoiding jaw placements next to obstacles.
-void plan_grasp_yaw(const ExpertInput& in, double current_yaw, Geometry* g) {
+// the one needing the least rotation from `current_yaw`, avoiding yaws that put an open finger on
+// an obstacle or on the receptacle's rim. Then, if a finger must still come down over the
+// receptacle, raises the grasp so the fingertips stay above its top.
+void plan_grasp(const ExpertInput& in, double current_yaw, Geometry* g) {
   const Eigen::Isometry3d& pose = in.object_pose;
+  const Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  const double tip_z = g->grasp_z - robot::kTipBelowGraspM;
+  // What an open finger could land on at the grasp height.
+  std::vector<ExpertObstacle> blockers;
+  for (const ExpertObstacle& o : in.obstacles)
+    if (o.pose.translation().z() + shape_support_world_m(o.shape, o.pose, up) > tip_z) blockers.push_back(o);
+  const ExpertObstacle receptacle{in.receptacle_pose, in.receptacle_shape};
+  const double receptacle_top = in.receptacle_pose.translation().z() +
+                                shape_support_world_m(in.receptacle_shape, in.receptacle_pose, up);
+  const bool receptacle_blocks = receptacle_top > tip_z - 0.002;
+  if (receptacle_blocks) blockers.push_back(receptacle);
+
   std::vector<double> jaw_angles;
   jaw_angles.reserve(24);
   for (int k = 0; k < 12; ++k) jaw_angles.push_back(k * M_PI / 12);
@@ -94,12 +130,14 @@ void plan_grasp_yaw(const ExpertInput& in, double current_yaw, Geometry* g) {
   for (double a : jaw_angles) narrowest = std::min(narrowest, width_along(in.object_shape, pose, dir(a)));
   const Eigen::Vector2d centre = pose.translation().head<2>();
   const double radial = std::atan2(centre.y() - kRobotBaseXY.y(), centre.x() - kRobotBaseXY.x());
+  const double finger_offset = 0.5 * kOpenJawM + 0.5 * robot::kPadThicknessM;
   double best_cost = 1e9;
+  double best_jaw_angle = 0.0;
   for (double a : jaw_angles) {
     const double width = width_along(in.object_shape, pose, dir(a));
     if (width > narrowest + kJawWidthSlackM) continue;
     // The ee yaw psi has its jaw (ee y) along angle psi - pi/2; psi and psi + pi are equivalent.
-    double psi = wrap_pi(a + M_PI / 2);
+    const double psi = wrap_pi(a + M_PI / 2);
     double best_psi = psi;
     double best_turn = 1e9;
     for (double candidate : {psi, psi + M_PI, psi - M_PI}) {
@@ -112,23 +150,45 @@ void plan_grasp_yaw(const ExpertInput& in, double current_yaw, Geometry* g) {
     }
     double clearance = 1e9;
     const Eigen::Vector2d jaw = dir(a).head<2>();
-    for (const ExpertObstacle& o : in.obstacles) {
-      for (double side : {-1.0, 1.0}) {
-        const Eigen::Vector2d finger = centre + side * (0.5 * 0.075 + 0.5 * robot::kPadThicknessM) * jaw;
-        const Eigen::Vector2d to = o.pose.translation().head<2>() - finger;
-        const double dist = to.norm();
-        const Eigen::Vector3d d3 = dist > 1e-9 ? Eigen::Vector3d(-to.x() / dist, -to.y() / dist, 0.0)
-                                               : Eigen::Vector3d::UnitX();
-        clearance = std::min(clearance, dist - shape_support_world_m(o.shape, o.pose, d3) -
-                                            0.5 * robot::kPadWidthM);
-      }
+    for (double side : {-1.0, 1.0}) {
+      const Eigen::Vector2d finger = centre + side * finger_offset * jaw;
+      for (const ExpertObstacle& o : blockers) clearance = std::min(clearance, finger_gap(finger, o));
     }
     const double cost = best_turn + (clearance < kFingerClearanceM ? 2.0 + 20.0 * (kFingerClearanceM - clearance) : 0.0);
     if (cost < best_cost) {
       best_cost = cost;
       g->grasp_yaw = best_psi;
       g->grasp_width = width;
+      best_jaw_angle = a;
     }
+  }
+  // A finger that would still come down on a blocker: shift the jaw away from it (closing then
+  // pushes the object to the jaw centre), as far as the open jaw leaves room around the object.
+  g->grasp_xy = centre;
+  const Eigen::Vector2d jaw = dir(best_jaw_angle).head<2>();
+  double gap[2] = {1e9, 1e9};
+  for (int side = 0; side < 2; ++side) {
+    const Eigen::Vector2d finger = centre + (side == 0 ? -1.0 : 1.0) * finger_offset * jaw;
+    for (const ExpertObstacle& o : blockers) gap[side] = std::min(gap[side], finger_gap(finger, o));
+  }
+  const double wanted = 0.003;
+  const double room = std::max(0.0, 0.5 * (kOpenJawM - g->grasp_width) - 0.003);
+  double shift = 0.0;  // along +jaw
+  if (gap[0] < wanted && gap[1] >= wanted) shift = std::min({wanted - gap[0], room, gap[1] - wanted});
+  if (gap[1] < wanted && gap[0] >= wanted) shift = -std::min({wanted - gap[1], room, gap[0] - wanted});
+  g->grasp_xy = centre + shift * jaw;
+  // Still over the receptacle: keep the fingertips above its top where the object allows.
+  if (receptacle_blocks) {
+    double receptacle_gap = 1e9;
+    for (double side : {-1.0, 1.0})
+      receptacle_gap = std::min(receptacle_gap, finger_gap(g->grasp_xy + side * finger_offset * jaw, receptacle));
+    // Only where the pads still reach low enough: below the equator of round sections, 1 cm
+    // into a box.
+    const bool round = in.object_shape.kind != CollisionShape::Kind::Box;
+    const double highest_tip = round ? g->object_centre.z() - 0.003 : g->object_top_z - 0.01;
+    const double raised_tip = receptacle_top + 0.004;
+    if (receptacle_gap < 0.001 && raised_tip <= highest_tip)
+      g->grasp_z = std::max(g->grasp_z, raised_tip + robot::kTipBelowGraspM);
   }
 }
 
@@ -142,7 +202,7 @@ Geometry measure(const ExpertInput& in, double current_yaw) {
   // (palm above the top), fingertips above whatever the object stands on.
   g.grasp_z = std::max({g.object_centre.z(), g.object_top_z - kGraspBelowTopM,
                         g.object_bottom_z + kGraspMinAboveBottomM});
-  plan_grasp_yaw(in, current_yaw, &g);
+  plan_grasp(in, current_yaw, &g);
   g.receptacle_centre = in.receptacle_pose.translation();
   g.receptacle_top_z = g.receptacle_centre.z() + shape_support_world_m(in.receptacle_shape, in.receptacle_pose, up);
   const Eigen::Vector3d half = in.receptacle_shape.half_extents_m();
@@ -196,10 +256,11 @@ Action ScriptedExpert::act(const ExpertInput& in) {
   const double z_pre = std::max(g.grasp_z + params_.approach_height_m, g.object_top_z + robot::kTipBelowGraspM + kTipAboveTopM);
 
   if (phase_ == "approach" || phase_ == "descend") {
-    const double xy_error = (tp - g.object_centre).head<2>().norm();
+    const double xy_error = (tp.head<2>() - g.grasp_xy).norm();
     const double rot_error = rotation_angle(target.linear(), grasp_rotation);
     const bool open_enough = in.gripper_opening_m >= g.grasp_width + kOpenMarginM;
-    const double slack = 0.5 * (in.gripper_opening_m - g.grasp_width) - 0.004;
+    const double slack =
+        0.5 * (in.gripper_opening_m - g.grasp_width) - 0.004 - (g.grasp_xy - g.object_centre.head<2>()).norm();
     const bool low = tp.z() < z_clear;
     bool descend;
     if (low) descend = open_enough && xy_error <= std::max(params_.position_tolerance_m, slack) &&
@@ -208,7 +269,7 @@ Action ScriptedExpert::act(const ExpertInput& in) {
                    rot_error <= params_.rotation_tolerance_rad;
     if (descend) {
       set_phase("descend");
-      desired = Eigen::Vector3d(g.object_centre.x(), g.object_centre.y(), g.grasp_z);
+      desired = Eigen::Vector3d(g.grasp_xy.x(), g.grasp_xy.y(), g.grasp_z);
       desired_rotation = grasp_rotation;
       if ((tp - desired).norm() <= 0.002 && (ee - desired).norm() <= 0.005) {
         set_phase("close");
@@ -224,7 +285,7 @@ Action ScriptedExpert::act(const ExpertInput& in) {
         // Travel above the obstacles, then come down over the object.
         const double obstacle_top = obstacle_top_near_path(in, tp.head<2>(), g.object_centre.head<2>(), 0.05);
         const double z_travel = std::max(z_pre, obstacle_top + robot::kTipBelowGraspM + kTipAboveTopM);
-        desired = Eigen::Vector3d(g.object_centre.x(), g.object_centre.y(), xy_error > 0.05 ? z_travel : z_pre);
+        desired = Eigen::Vector3d(g.grasp_xy.x(), g.grasp_xy.y(), xy_error > 0.05 ? z_travel : z_pre);
         desired_rotation = grasp_rotation;
       }
     }

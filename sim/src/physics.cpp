@@ -425,6 +425,14 @@ struct PhysicsWorld::Impl {
       std::swap(g1, g2);
       std::swap(a, b);
     }
+    if (b->disc) {
+      // Skip the pair unless the other geom's bounding box reaches over the disc.
+      dReal box[6];
+      dGeomGetAABB(g1, box);
+      const double nx = std::clamp(b->disc_x, static_cast<double>(box[0]), static_cast<double>(box[1]));
+      const double ny = std::clamp(b->disc_y, static_cast<double>(box[2]), static_cast<double>(box[3]));
+      if (std::hypot(nx - b->disc_x, ny - b->disc_y) > b->disc_r) return;
+    }
     const int max_n = std::min(params.max_contacts, kMaxPairContacts);
     int n = dCollide(g1, g2, max_n, &contact_buffer[0].geom, sizeof(dContact));
     if (n <= 0) return;
