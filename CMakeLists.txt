@@ -15,8 +15,11 @@ endif()
 # TTVLA_SIMD=native|x86-64-v3|x86-64 lets a user trade portability for speed; `ttvla bench`
 # reports what the choice buys.
 set(TTVLA_SIMD "x86-64-v3" CACHE STRING "SIMD level passed to -march (x86-64, x86-64-v3, native)")
+# The flags apply to every target, not only the numeric ones: Eigen's fixed-size types change
+# alignment (16 vs 32 bytes) with the SIMD level, so a struct holding one (Env, Camera, ...) would
+# have a different layout in a translation unit built without them (an ODR/ABI break).
 set(TTVLA_NUMERIC_FLAGS -O3 -march=${TTVLA_SIMD})
-add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+add_compile_options(-Wall -Wextra -Wno-unused-parameter ${TTVLA_NUMERIC_FLAGS})
 
 find_package(PkgConfig REQUIRED)
 find_package(fastcdr REQUIRED)

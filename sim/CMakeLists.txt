@@ -4,7 +4,6 @@ file(GLOB TTVLA_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.
 add_library(ttvla_sim ${TTVLA_SIM_SOURCES})
 target_include_directories(ttvla_sim PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                                      PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_compile_options(ttvla_sim PRIVATE ${TTVLA_NUMERIC_FLAGS})
 target_compile_definitions(ttvla_sim PRIVATE GL_GLEXT_PROTOTYPES)
 target_link_libraries(ttvla_sim
   PUBLIC ttvla_common Eigen3::Eigen opencv_core opencv_imgproc
