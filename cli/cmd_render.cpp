@@ -63,9 +63,9 @@ void run_render(const RenderOptions& o) {
     writer.write(to_bgr(env));
   }
   const sim::SuccessCheck check = env.check_success();
+  const std::string outcome = check.success ? "success" : "failure: " + check.reason;
   std::printf("%s: task %s seed %llu: \"%s\": %d steps, %s\n", o.out.c_str(), o.task.c_str(),
-              static_cast<unsigned long long>(o.seed), env.instruction().c_str(), env.step_index(),
-              check.success ? "success" : ("failure: " + check.reason).c_str());
+              static_cast<unsigned long long>(o.seed), env.instruction().c_str(), env.step_index(), outcome.c_str());
 }
 
 }  // namespace
