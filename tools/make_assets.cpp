@@ -420,9 +420,9 @@ struct Atlas {
   }
 };
 
-// Periodic smooth noise in [-1, 1] (roughly), w x h, features of about `cell_px`.
-cv::Mat periodic_noise(int w, int h, double cell_px, Rng& rng) {
-  const int gw = std::max(2, int(std::lround(w / cell_px))), gh = std::max(2, int(std::lround(h / cell_px)));
+// Periodic smooth noise in [-1, 1] (roughly), w x h, features of about cell_x_px x cell_y_px.
+cv::Mat periodic_noise(int w, int h, double cell_x_px, double cell_y_px, Rng& rng) {
+  const int gw = std::max(2, int(std::lround(w / cell_x_px))), gh = std::max(2, int(std::lround(h / cell_y_px)));
   cv::Mat grid(gh, gw, CV_32F);
   for (int y = 0; y < gh; ++y)
     for (int x = 0; x < gw; ++x) grid.at<float>(y, x) = float(rng.uniform(-1.0, 1.0));
@@ -432,6 +432,7 @@ cv::Mat periodic_noise(int w, int h, double cell_px, Rng& rng) {
   cv::resize(tiled, big, cv::Size(3 * w, 3 * h), 0, 0, cv::INTER_CUBIC);
   return big(cv::Rect(w, h, w, h)).clone();
 }
+cv::Mat periodic_noise(int w, int h, double cell_px, Rng& rng) { return periodic_noise(w, h, cell_px, cell_px, rng); }
 
 // Multi-octave periodic noise.
 cv::Mat fractal_noise(int w, int h, double cell_px, int octaves, Rng& rng) {
@@ -1818,24 +1819,27 @@ Asset notepad(Rng& rng) {
 
 // ----- tables and overlays ---------------------------------------------------------------------
 
-// Wood grain along x: sinusoidal rings warped by noise, tileable; optional plank seams.
+// Wood grain along x: growth rings (a sine across y, gently warped by low-frequency noise), long
+// fine streaks along the grain, per-plank tone and seams; tileable.
 void wood_texture(cv::Mat& img, const cv::Rect& r, V3 colour, double ring_px, Rng& rng, bool planks) {
-  cv::Mat warp = fractal_noise(r.width, r.height, r.width / 4.0, 3, rng);
-  cv::Mat fine = periodic_noise(r.width, r.height, 3, rng);
+  cv::Mat warp = fractal_noise(r.width, r.height, r.width / 2.0, 2, rng);
+  cv::Mat streaks = periodic_noise(r.width, r.height, r.width / 6.0, 1.5, rng);
+  cv::Mat knots = periodic_noise(r.width, r.height, r.width / 12.0, r.height / 24.0, rng);
   const int plank_count = 4;
   std::vector<double> plank_shift(plank_count), plank_tone(plank_count);
   for (int k = 0; k < plank_count; ++k) {
     plank_shift[k] = rng.uniform(0, 100);
-    plank_tone[k] = rng.uniform(-0.06, 0.06);
+    plank_tone[k] = rng.uniform(-0.07, 0.07);
   }
-  // Integer ring count over the height keeps the texture periodic.
+  // An integer ring count over the height keeps the texture periodic.
   const double rings = std::max(1.0, std::round(r.height / ring_px));
   for (int y = 0; y < r.height; ++y) {
     for (int x = 0; x < r.width; ++x) {
       const int plank = planks ? (y * plank_count) / r.height : 0;
-      const double phase = 2 * kPi * rings * y / r.height + 6.0 * warp.at<float>(y, x) + (planks ? plank_shift[plank] : 0.0);
+      const double phase = 2 * kPi * rings * y / r.height + 1.6 * warp.at<float>(y, x) +
+                           0.8 * std::max(0.0, double(knots.at<float>(y, x)) - 0.5) + (planks ? plank_shift[plank] : 0.0);
       const double ring = 0.5 + 0.5 * std::sin(phase);
-      double k = 0.82 + 0.18 * std::pow(ring, 3) + 0.025 * fine.at<float>(y, x) + (planks ? plank_tone[plank] : 0.0);
+      double k = 0.8 + 0.2 * ring * ring + 0.05 * streaks.at<float>(y, x) + (planks ? plank_tone[plank] : 0.0);
       if (planks && (y * plank_count) % r.height < plank_count * 2) k *= 0.6;  // seams
       cv::Vec3b& px = img.at<cv::Vec3b>(r.y + y, r.x + x);
       px = cv::Vec3b(cv::saturate_cast<uchar>(255 * colour.z() * k), cv::saturate_cast<uchar>(255 * colour.y() * k),

@@ -34,7 +34,8 @@ double signed_volume(const MeshData& m) {
   return volume;
 }
 
-CollisionShape shape_of(CollisionShape::Kind kind, double r, double len, char axis, Eigen::Vector3d box = {}) {
+CollisionShape shape_of(CollisionShape::Kind kind, double r, double len, char axis,
+                        Eigen::Vector3d box = Eigen::Vector3d::Zero()) {
   CollisionShape s;
   s.kind = kind;
   s.radius_m = r;
