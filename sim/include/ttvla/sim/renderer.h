@@ -19,8 +19,9 @@ namespace ttvla::sim {
 
 struct MeshData {
   std::vector<float> positions;  // xyz per vertex, metres, asset-local frame
-  std::vector<float> normals;    // xyz per vertex
-  std::vector<float> uvs;        // uv per vertex (0 when untextured)
+  std::vector<float> normals;    // xyz per vertex, unit length
+  std::vector<float> uvs;        // uv per vertex (0 when untextured); OBJ convention: v = 0 is
+                                 // the image's bottom row
   std::vector<uint32_t> indices; // triangles
   size_t vertex_count() const { return positions.size() / 3; }
   size_t triangle_count() const { return indices.size() / 3; }
@@ -56,11 +57,14 @@ struct Camera {
   bool project(const Eigen::Vector3d& world_point, Eigen::Vector2d* pixel) const;
 };
 
-struct Drawable {
-  int mesh = -1;
-  int texture = -1;  // -1: untextured, use color_rgb
-  Eigen::Vector3f color_rgb = Eigen::Vector3f::Ones();
+// The pose comes first and the struct is 64-byte aligned so that its layout is the same in
+// translation units built with different SIMD flags (Eigen aligns Isometry3d to 16, 32 or 64
+// bytes depending on SSE/AVX/AVX-512).
+struct alignas(64) Drawable {
   Eigen::Isometry3d world_from_mesh = Eigen::Isometry3d::Identity();
+  int mesh = -1;
+  int texture = -1;  // -1: untextured, use color_rgb; else the texture alone gives the albedo
+  Eigen::Vector3f color_rgb = Eigen::Vector3f::Ones();
   uint8_t segment_id = 0;  // written by the segmentation pass
 };
 
@@ -75,9 +79,28 @@ enum SegmentId : uint8_t {
   kSegmentOtherReceptacle = 6,
 };
 
+// One directional key light with soft shadows (shadow map + PCF), a sky/ground ambient fill,
+// Lambert diffuse and a mild Blinn-Phong specular.
+struct Lighting {
+  Eigen::Vector3f direction_to_light_world = Eigen::Vector3f(0.45f, 0.3f, 1.0f).normalized();
+  Eigen::Vector3f key_rgb = Eigen::Vector3f(0.78f, 0.77f, 0.74f);
+  Eigen::Vector3f ambient_sky_rgb = Eigen::Vector3f(0.45f, 0.46f, 0.5f);    // for normals up
+  Eigen::Vector3f ambient_ground_rgb = Eigen::Vector3f(0.25f, 0.24f, 0.23f); // for normals down
+  float specular = 0.15f;  // Blinn-Phong, exponent 32
+  Eigen::Vector3f background_rgb = Eigen::Vector3f(0.6f, 0.63f, 0.67f);
+  bool shadows = true;
+  int shadow_map_px = 512;
+  // The shadow map covers a square of +-shadow_radius_m around shadow_center_world (seen from the
+  // light): the work area, the table near it and the robot.
+  Eigen::Vector3f shadow_center_world = Eigen::Vector3f(-0.1f, 0.0f, 0.0f);
+  float shadow_radius_m = 0.55f;
+};
+
 class Renderer {
  public:
-  // Creates an OSMesa GL 4.5 core context of width x height. Throws on failure.
+  // Creates an OSMesa GL 4.5 core context (3.3 core as a fall-back) rendering width x height
+  // into a framebuffer object. Sets LP_NUM_THREADS=2 (llvmpipe's rasteriser threads) unless the
+  // environment sets it. Throws on failure (also for GALLIUM_DRIVER=zink/swr, which crash here).
   Renderer(int width, int height);
   ~Renderer();
   Renderer(const Renderer&) = delete;
@@ -96,8 +119,14 @@ class Renderer {
   void render(const Camera& camera, const std::vector<Drawable>& drawables, uint8_t* rgb_out,
               uint8_t* segment_out = nullptr);
 
-  // Triangles drawn by the last render() (for benchmarks).
+  // Triangles drawn by the last render() in the colour pass (for benchmarks).
   size_t last_triangle_count() const;
+
+  void set_lighting(const Lighting& lighting);
+  const Lighting& lighting() const;
+
+  // "GL 4.5 (Core Profile) Mesa 22.3.6, llvmpipe (LLVM 15.0.6, 256 bits), LP_NUM_THREADS=2".
+  std::string gl_info() const;
 
  private:
   struct Impl;
