@@ -218,7 +218,12 @@ bool resting_on_receptacle(const Geometry& g) {
 
 }  // namespace
 
-ScriptedExpert::ScriptedExpert(const ExpertParams& params) : params_(params) { reset(); }
+void check_eigen_abi(std::size_t caller_alignment, const char* what);  // physics.cpp
+
+ScriptedExpert::ScriptedExpert(const ExpertParams& params, std::size_t caller_eigen_alignment) : params_(params) {
+  check_eigen_abi(caller_eigen_alignment, "ScriptedExpert");
+  reset();
+}
 
 void ScriptedExpert::reset() {
   set_phase("approach");

@@ -552,7 +552,17 @@ struct PhysicsWorld::Impl {
   }
 };
 
-PhysicsWorld::PhysicsWorld(const PhysicsParams& params) : impl_(std::make_unique<Impl>()) {
+void check_eigen_abi(std::size_t caller_alignment, const char* what) {
+  if (caller_alignment != alignof(Eigen::Isometry3d))
+    throw std::logic_error(std::string(what) + ": the caller was compiled with Eigen alignment " +
+                           std::to_string(caller_alignment) + " but ttvla_sim with " +
+                           std::to_string(alignof(Eigen::Isometry3d)) +
+                           ": build every target that includes ttvla/sim headers with the same -march (TTVLA_SIMD)");
+}
+
+PhysicsWorld::PhysicsWorld(const PhysicsParams& params, std::size_t caller_eigen_alignment)
+    : impl_(std::make_unique<Impl>()) {
+  check_eigen_abi(caller_eigen_alignment, "PhysicsWorld");
   ensure_ode_initialised();
   if (!(params.grip_force_n > 0) || !(params.max_opening_m > 0) || params.max_contacts < 1 ||
       !(params.joint_speed_limit_radps > 0))

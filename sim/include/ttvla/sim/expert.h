@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -43,7 +44,7 @@ struct ExpertParams {
 
 class ScriptedExpert {
  public:
-  explicit ScriptedExpert(const ExpertParams& params = {});
+  explicit ScriptedExpert(const ExpertParams& params = {}) : ScriptedExpert(params, alignof(Eigen::Isometry3d)) {}
   void reset();
   Action act(const ExpertInput& input);
   // Current phase name ("approach", "descend", "close", "lift", "carry", "lower", "release",
@@ -51,6 +52,9 @@ class ScriptedExpert {
   const std::string& phase() const;
 
  private:
+  // See PhysicsWorld: throws std::logic_error when the caller's Eigen alignment (SIMD flags)
+  // differs from ttvla_sim's, since ExpertInput would be read with the wrong layout.
+  ScriptedExpert(const ExpertParams& params, std::size_t caller_eigen_alignment);
   void set_phase(const char* phase);
 
   ExpertParams params_;

@@ -9,6 +9,7 @@
 
 #include <Eigen/Geometry>
 #include <array>
+#include <cstddef>
 #include <memory>
 #include <vector>
 
@@ -44,7 +45,7 @@ struct LinkVisual {
 
 class PhysicsWorld {
  public:
-  explicit PhysicsWorld(const PhysicsParams& params = {});
+  explicit PhysicsWorld(const PhysicsParams& params = {}) : PhysicsWorld(params, alignof(Eigen::Isometry3d)) {}
   ~PhysicsWorld();
   PhysicsWorld(const PhysicsWorld&) = delete;
   PhysicsWorld& operator=(const PhysicsWorld&) = delete;
@@ -116,6 +117,11 @@ class PhysicsWorld {
   std::vector<LinkVisual> robot_visuals() const;
 
  private:
+  // Eigen's fixed-size alignment depends on the SIMD flags (-march): a caller compiled with other
+  // flags than ttvla_sim lays out every Isometry3d differently and corrupts memory silently. The
+  // inline constructor passes the caller's alignment; a mismatch throws std::logic_error.
+  PhysicsWorld(const PhysicsParams& params, std::size_t caller_eigen_alignment);
+
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

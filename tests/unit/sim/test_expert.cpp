@@ -1,0 +1,224 @@
+// Unit tests of the scripted expert on the physics cell: pick-and-place per shape, recovery from a
+// teleported or dropped object and from Robot Pose offsets, grasp-yaw choice and action limits.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+#include "ttvla/sim/expert.h"
+#include "ttvla/sim/physics.h"
+
+namespace ttvla::sim {
+namespace {
+
+ObjectSpec make_object(CollisionShape::Kind kind, double a, double b, double c, char axis = 'x', double mass = 0.15) {
+  ObjectSpec o;
+  o.id = "object";
+  o.mass_kg = mass;
+  o.friction = 1.2;
+  o.shape.kind = kind;
+  if (kind == CollisionShape::Kind::Box) {
+    o.shape.box_size_m = Eigen::Vector3d(a, b, c);
+  } else {
+    o.shape.radius_m = a;
+    o.shape.length_m = b;
+    o.shape.axis = axis;
+  }
+  return o;
+}
+
+ReceptacleSpec make_plate() {
+  ReceptacleSpec r;
+  r.id = "plate";
+  r.shape.kind = CollisionShape::Kind::Cylinder;
+  r.shape.radius_m = 0.085;
+  r.shape.length_m = 0.02;
+  r.shape.axis = 'z';
+  return r;
+}
+
+ExpertInput observe(const PhysicsWorld& w) {
+  ExpertInput in;
+  in.ee_pose = w.ee_pose();
+  in.ee_target = w.ee_target();
+  in.gripper_opening_m = w.gripper_opening_m();
+  in.object_grasped = w.object_grasped(0);
+  in.object_pose = w.object_pose(0);
+  in.object_shape = w.object_spec(0).shape;
+  in.receptacle_pose = w.receptacle_pose(0);
+  in.receptacle_shape = w.receptacle_spec(0).shape;
+  for (int o = 1; o < w.object_count(); ++o) in.obstacles.push_back({w.object_pose(o), w.object_spec(o).shape});
+  return in;
+}
+
+struct Result {
+  bool placed = false;
+  int steps_to_done = -1;
+  double max_translation_m = 0.0;
+  double max_rotation_rad = 0.0;
+};
+
+// Runs the expert; `on_step(step)` may perturb the world before the expert looks.
+template <typename F>
+Result run(PhysicsWorld& w, ScriptedExpert& expert, int horizon, F on_step) {
+  Result r;
+  for (int step = 0; step < horizon; ++step) {
+    on_step(step);
+    const Action a = expert.act(observe(w));
+    r.max_translation_m = std::max(r.max_translation_m, a.translation_m().norm());
+    r.max_rotation_rad = std::max(r.max_rotation_rad, a.rotation_axis_angle_rad().norm());
+    w.apply_action(a);
+    w.step_control();
+    if (r.steps_to_done < 0 && expert.phase() == "done" && w.object_placed_on(0, 0)) r.steps_to_done = step + 1;
+  }
+  r.placed = w.object_placed_on(0, 0);
+  return r;
+}
+
+Result run(PhysicsWorld& w, ScriptedExpert& expert, int horizon) {
+  return run(w, expert, horizon, [](int) {});
+}
+
+void set_up(PhysicsWorld& w, const ObjectSpec& object, double ox, double oy, double yaw,
+            const std::array<double, kJointCount>& offsets = {}) {
+  w.reset(offsets);
+  w.add_receptacle(make_plate(), -0.06, 0.06, 0.0);
+  w.add_object(object, ox, oy, yaw);
+  w.settle(50);
+}
+
+TEST(Expert, PicksAndPlacesBox) {
+  PhysicsWorld w;
+  ScriptedExpert expert;
+  set_up(w, make_object(CollisionShape::Kind::Box, 0.04, 0.1, 0.05), 0.075, -0.045, M_PI / 4);
+  const Result r = run(w, expert, 60);
+  EXPECT_TRUE(r.placed);
+  EXPECT_EQ(expert.phase(), "done");
+  EXPECT_GT(r.steps_to_done, 0);
+  EXPECT_LT(r.steps_to_done, 40);
+}
+
+TEST(Expert, PicksAndPlacesEachShape) {
+  struct Case {
+    const char* name;
+    ObjectSpec spec;
+  };
+  const Case cases[] = {
+      {"cylinder lying", make_object(CollisionShape::Kind::Cylinder, 0.02, 0.12, 0.0, 'x', 0.3)},
+      {"cylinder standing", make_object(CollisionShape::Kind::Cylinder, 0.0275, 0.1, 0.0, 'z', 0.3)},
+      {"sphere", make_object(CollisionShape::Kind::Sphere, 0.027, 0.0, 0.0, 'z', 0.05)},
+      {"capsule lying", make_object(CollisionShape::Kind::Capsule, 0.017, 0.08, 0.0, 'x', 0.1)},
+      {"box tall", make_object(CollisionShape::Kind::Box, 0.05, 0.05, 0.08, 'x', 0.3)},
+  };
+  PhysicsWorld w;
+  for (const Case& c : cases) {
+    ScriptedExpert expert;
+    set_up(w, c.spec, 0.075, -0.075, 3 * M_PI / 4);
+    const Result r = run(w, expert, 60);
+    EXPECT_TRUE(r.placed) << c.name;
+    EXPECT_GT(r.steps_to_done, 0) << c.name;
+  }
+}
+
+TEST(Expert, RecoversFromTeleport) {
+  PhysicsWorld w;
+  ScriptedExpert expert;
+  set_up(w, make_object(CollisionShape::Kind::Cylinder, 0.02, 0.1, 0.0, 'x'), 0.075, -0.075, 0.0);
+  const Result r = run(w, expert, 80, [&](int step) {
+    if (step == 5) w.teleport_object(0, -0.09, -0.1, M_PI / 2);
+  });
+  EXPECT_TRUE(r.placed);
+  EXPECT_GT(r.steps_to_done, 5);
+  EXPECT_LT(r.steps_to_done, 60);
+}
+
+TEST(Expert, ReplansWhenTheObjectLeavesTheGrasp) {
+  // The object is taken out of the closed jaw while being carried: the expert notices the lost
+  // grasp, opens, goes back and finishes the task.
+  PhysicsWorld w;
+  ScriptedExpert expert;
+  set_up(w, make_object(CollisionShape::Kind::Box, 0.04, 0.08, 0.04), 0.075, -0.06, 0.0);
+  bool moved = false;
+  const Result r = run(w, expert, 100, [&](int) {
+    if (!moved && expert.phase() == "carry") {
+      w.teleport_object(0, 0.09, 0.0, M_PI / 4);
+      moved = true;
+    }
+  });
+  EXPECT_TRUE(moved);
+  EXPECT_TRUE(r.placed);
+}
+
+TEST(Expert, HandlesRobotPoseOffsets) {
+  PhysicsWorld w;
+  for (const double wrist : {-0.6, 0.6}) {
+    ScriptedExpert expert;
+    set_up(w, make_object(CollisionShape::Kind::Box, 0.035, 0.09, 0.04), 0.045, -0.075, M_PI / 2,
+           {0.15, -0.15, 0.15, -0.15, 0.15, wrist});
+    const Result r = run(w, expert, 60);
+    EXPECT_TRUE(r.placed) << wrist;
+  }
+}
+
+TEST(Expert, ActionsObeyPerStepLimits) {
+  PhysicsWorld w;
+  ExpertParams params;
+  ScriptedExpert expert(params);
+  set_up(w, make_object(CollisionShape::Kind::Box, 0.04, 0.1, 0.05), 0.075, -0.075, M_PI / 4,
+         {0.0, 0.0, 0.0, 0.0, 0.0, 0.6});
+  const Result r = run(w, expert, 40);
+  EXPECT_LE(r.max_translation_m, params.max_step_m + 1e-12);
+  EXPECT_LE(r.max_rotation_rad, params.max_rotation_step_rad + 1e-12);
+  EXPECT_LE(params.max_step_m, kMaxTranslationPerStepM);
+  EXPECT_LE(params.max_rotation_step_rad, kMaxRotationPerStepRad);
+  EXPECT_TRUE(r.placed);
+}
+
+TEST(Expert, GraspsAcrossTheNarrowSide) {
+  PhysicsWorld w;
+  ScriptedExpert expert;
+  const double yaw = M_PI / 4;
+  set_up(w, make_object(CollisionShape::Kind::Box, 0.035, 0.11, 0.05), 0.06, -0.06, yaw);
+  for (int step = 0; step < 40 && expert.phase() != "lift"; ++step) {
+    w.apply_action(expert.act(observe(w)));
+    w.step_control();
+  }
+  ASSERT_EQ(expert.phase(), "lift");
+  // The jaw (ee y) lies along the box's local x (its 3.5 cm side), either direction.
+  const Eigen::Vector3d jaw = w.ee_pose().linear().col(1);
+  const Eigen::Vector3d narrow = w.object_pose(0).linear().col(0);
+  EXPECT_GT(std::abs(jaw.dot(narrow)), 0.99);
+  EXPECT_NEAR(w.gripper_opening_m(), 0.035, 0.003);
+}
+
+TEST(Expert, DoesNotTurnForRoundObjects) {
+  // A standing cylinder can be grasped at any yaw: the expert keeps the wrist where it is.
+  PhysicsWorld w;
+  ScriptedExpert expert;
+  set_up(w, make_object(CollisionShape::Kind::Cylinder, 0.025, 0.08, 0.0, 'z'), 0.06, -0.06, 0.0);
+  double max_rotation = 0.0;
+  for (int step = 0; step < 12; ++step) {
+    const Action a = expert.act(observe(w));
+    max_rotation = std::max(max_rotation, a.rotation_axis_angle_rad().norm());
+    w.apply_action(a);
+    w.step_control();
+  }
+  EXPECT_LT(max_rotation, 1e-6);
+}
+
+TEST(Expert, ResetStartsOverAtTheApproach) {
+  ScriptedExpert expert;
+  EXPECT_EQ(expert.phase(), "approach");
+  PhysicsWorld w;
+  set_up(w, make_object(CollisionShape::Kind::Box, 0.04, 0.1, 0.05), 0.075, -0.045, 0.0);
+  for (int step = 0; step < 10; ++step) {
+    w.apply_action(expert.act(observe(w)));
+    w.step_control();
+  }
+  EXPECT_NE(expert.phase(), "approach");
+  expert.reset();
+  EXPECT_EQ(expert.phase(), "approach");
+}
+
+}  // namespace
+}  // namespace ttvla::sim
