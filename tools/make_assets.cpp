@@ -656,12 +656,13 @@ Asset kitchen_shovel(Rng& rng) {
   // Neck rising from the blade to the handle, then the handle.
   std::vector<V3> neck{{0, -0.016, 0.002}, {0, -0.004, 0.008}, {0, 0.004, 0.013}};
   a.mesh.append(tube(neck, 10, 6, [](double) { return 0.004; }, atlas.uv(side)));
-  std::vector<V3> grip{{0, 0.0, 0.011}, {0, 0.058, 0.019}};
-  a.mesh.append(tube(grip, 16, 10, [](double v) {
-    const double r = 0.0095;
+  // A flat grip, about as wide as the blade (and the collision box): 7 mm half-height, 2.3x wider.
+  std::vector<V3> grip{{0, 0.0, 0.012}, {0, 0.058, 0.02}};
+  a.mesh.append(tube(grip, 20, 10, [](double v) {
+    const double r = 0.007;
     const double end = std::min(v, 1 - v) / 0.08;  // rounded ends
-    return end < 1 ? r * std::sqrt(std::max(0.0, 1 - (1 - end) * (1 - end))) : r * (1 - 0.1 * v);
-  }, atlas.uv(handle)));
+    return end < 1 ? r * std::sqrt(std::max(0.0, 1 - (1 - end) * (1 - end))) : r;
+  }, atlas.uv(handle), [](double ang) { return 1.0 / std::sqrt(std::pow(std::cos(ang), 2) + std::pow(std::sin(ang) / 2.3, 2)); }));
   a.color = V3(0.5, 0.5, 0.52);
   a.texture = atlas.image;
   return a;
@@ -1030,7 +1031,7 @@ Asset banana(Rng& rng) {
   for (int k = 0; k <= 24; ++k) {
     const double t = double(k) / 24;
     const double x = -0.066 + 0.132 * t;
-    path.push_back(V3(x, 0.011 * (1 - std::pow(2 * t - 1, 2)) - 0.005, 0.017 - 0.0 * t));
+    path.push_back(V3(x, 0.011 * (1 - std::pow(2 * t - 1, 2)) - 0.0115, 0.017));  // footprint centred in y
   }
   a.mesh.append(tube(path, 15, 28, [](double v) {
     if (v > 0.97) return 0.0045 * std::sqrt((1 - v) / 0.03);  // closed stem end
@@ -1340,7 +1341,7 @@ Asset kitchen_spoon(Rng& rng) {
   a.mesh.append(tube(handle, 12, 14, [](double v) {
     const double end = (1 - v) / 0.05;
     return end < 1 ? 0.0052 * std::sqrt(std::max(0.0, 1 - (1 - end) * (1 - end))) : 0.0042 + 0.001 * v;
-  }, atlas.uv(wood), [](double ang) { return 1.0 - 0.25 * std::pow(std::sin(ang), 2); }));
+  }, atlas.uv(wood), [](double ang) { return 1.0 / std::sqrt(std::pow(std::cos(ang), 2) + std::pow(std::sin(ang) / 1.9, 2)); }));
   a.color = V3(0.82, 0.63, 0.4);
   a.texture = atlas.image;
   return a;

@@ -349,6 +349,7 @@ struct Renderer::Impl {
     glPolygonOffset(1.5f, 2.0f);
     for (size_t i = 0; i < drawables.size(); ++i) {
       const GpuMesh& m = mesh_of(drawables[i], i);
+      if (!drawables[i].casts_shadow) continue;
       const Eigen::Matrix4f clip = to_float(light_clip * drawables[i].world_from_mesh.matrix());
       glUniformMatrix4fv(shadow_clip_from_mesh, 1, GL_FALSE, clip.data());
       glBindVertexArray(m.vao);

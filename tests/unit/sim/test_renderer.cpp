@@ -356,6 +356,7 @@ TEST(Renderer, CellSceneTiming) {
   std::vector<Drawable> scene;
   const int table = renderer.add_mesh(make_primitive_mesh(box_shape(1.6, 1.2, 0.05), 24, 0.4));
   scene.push_back(drawable(table, {1, 1, 1}, at(0, 0, -0.025), kSegmentTable, renderer.add_texture_file(catalog.tables[0].texture_path)));
+  scene.back().casts_shadow = false;
   const std::vector<std::string> receptacles = {"yellow_plate", "pizza"};
   for (size_t i = 0; i < receptacles.size(); ++i) {
     const ReceptacleSpec& r = catalog.receptacle(receptacles[i]);

@@ -66,6 +66,9 @@ struct alignas(64) Drawable {
   int texture = -1;  // -1: untextured, use color_rgb; else the texture alone gives the albedo
   Eigen::Vector3f color_rgb = Eigen::Vector3f::Ones();
   uint8_t segment_id = 0;  // written by the segmentation pass
+  // false for receivers only (the table: nothing lies below it), which saves the shadow pass
+  // from filling the shadow map with it.
+  bool casts_shadow = true;
 };
 
 // Segment ids used by the cell (the renderer itself writes whatever ids it is given).
