@@ -40,6 +40,14 @@ struct Where {
   std::string entry;  // "objects[3] 'carrot'"
   int line = -1;      // 1-based, -1 when unknown
 
+  // The same entry, located at `node` (errors point at the offending value's line).
+  Where at(const YAML::Node& node) const {
+    Where w = *this;
+    const YAML::Mark mark = node.Mark();
+    if (mark.line >= 0) w.line = mark.line + 1;
+    return w;
+  }
+
   [[noreturn]] void fail(const std::string& key, const std::string& problem) const {
     std::ostringstream out;
     out << file;
@@ -87,18 +95,20 @@ T scalar(const YAML::Node& node, const std::string& key, const char* type_name, 
 }
 
 std::string string_value(const YAML::Node& map, const std::string& key, const Where& where) {
-  const std::string value = scalar<std::string>(require(map, key, where), key, "string", where);
-  if (value.empty()) where.fail(key, "must not be empty");
+  const YAML::Node node = require(map, key, where);
+  const std::string value = scalar<std::string>(node, key, "string", where.at(node));
+  if (value.empty()) where.at(node).fail(key, "must not be empty");
   return value;
 }
 
 double number(const YAML::Node& map, const std::string& key, const Where& where) {
-  return scalar<double>(require(map, key, where), key, "number", where);
+  const YAML::Node node = require(map, key, where);
+  return scalar<double>(node, key, "number", where.at(node));
 }
 
 double positive(const YAML::Node& map, const std::string& key, const Where& where) {
   const double value = number(map, key, where);
-  if (!(value > 0.0)) where.fail(key, "must be > 0 (got " + std::to_string(value) + ")");
+  if (!(value > 0.0)) where.at(map[key]).fail(key, "must be > 0 (got " + std::to_string(value) + ")");
   return value;
 }
 
@@ -110,7 +120,7 @@ std::string existing_file(const YAML::Node& map, const std::string& key, const f
   if (path.is_relative()) path = base / path;
   path = path.lexically_normal();
   std::error_code error;
-  if (!fs::is_regular_file(path, error)) where.fail(key, "file not found: " + path.string());
+  if (!fs::is_regular_file(path, error)) where.at(map[key]).fail(key, "file not found: " + path.string());
   return path.string();
 }
 
@@ -118,7 +128,7 @@ std::string snake_id(const YAML::Node& map, const Where& where) {
   const std::string id = string_value(map, "id", where);
   for (char c : id) {
     if (!((c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_'))
-      where.fail("id", "must be snake_case ([a-z0-9_]), got '" + id + "'");
+      where.at(map["id"]).fail("id", "must be snake_case ([a-z0-9_]), got '" + id + "'");
   }
   return id;
 }
@@ -127,10 +137,11 @@ AssetSet asset_set(const YAML::Node& map, const Where& where) {
   const std::string value = string_value(map, "set", where);
   if (value == "training") return AssetSet::Training;
   if (value == "unseen") return AssetSet::Unseen;
-  where.fail("set", "must be 'training' or 'unseen' (got '" + value + "')");
+  where.at(map["set"]).fail("set", "must be 'training' or 'unseen' (got '" + value + "')");
 }
 
-Eigen::Vector3f color_value(const YAML::Node& node, const Where& where) {
+Eigen::Vector3f color_value(const YAML::Node& node, const Where& entry) {
+  const Where where = entry.at(node);
   if (!node.IsSequence() || node.size() != 3) where.fail("color", "must be [r, g, b] in 0..1");
   Eigen::Vector3f rgb;
   for (int i = 0; i < 3; ++i) {
@@ -151,7 +162,7 @@ CollisionShape shape_value(const YAML::Node& node, const Where& parent) {
   auto read_axis = [&]() {
     if (!node["axis"]) return 'z';
     const std::string axis = scalar<std::string>(node["axis"], "axis", "string", where);
-    if (axis != "x" && axis != "y" && axis != "z") where.fail("axis", "must be x, y or z (got '" + axis + "')");
+    if (axis != "x" && axis != "y" && axis != "z") where.at(node["axis"]).fail("axis", "must be x, y or z (got '" + axis + "')");
     return axis[0];
   };
   if (kind == "box") {
@@ -174,7 +185,7 @@ CollisionShape shape_value(const YAML::Node& node, const Where& parent) {
     shape.length_m = positive(node, "length_m", where);
     shape.axis = read_axis();
   } else {
-    where.fail("kind", "unknown shape kind '" + kind + "' (known: box, cylinder, sphere, capsule)");
+    where.at(node["kind"]).fail("kind", "unknown shape kind '" + kind + "' (known: box, cylinder, sphere, capsule)");
   }
   return shape;
 }
@@ -197,7 +208,7 @@ void read_visual(const YAML::Node& map, const fs::path& base, const Where& where
   if (map["texture"]) spec->texture_path = existing_file(map, "texture", base, where);
   if (map["friction"]) {
     spec->friction = number(map, "friction", where);
-    if (spec->friction < 0.0) where.fail("friction", "must be >= 0");
+    if (spec->friction < 0.0) where.at(map["friction"]).fail("friction", "must be >= 0");
   }
   spec->shape = shape_value(require(map, "shape", where), where);
 }
@@ -210,7 +221,7 @@ YAML::Node section(const YAML::Node& root, const std::string& key, const std::st
 }
 
 void unique(std::set<std::string>* seen, const std::string& id, const Where& where) {
-  if (!seen->insert(id).second) where.fail("id", "duplicate id '" + id + "'");
+  if (!seen->insert(id).second) where.fail("id", "duplicate id '" + id + "' (ids are unique within a section)");
 }
 
 Where entry_where(const std::string& file, const std::string& section_name, size_t index,
