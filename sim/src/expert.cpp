@@ -17,7 +17,7 @@ namespace {
 
 constexpr double kJawWidthSlackM = 0.004;     // candidate yaws this close to the narrowest are "as good"
 constexpr double kFingerClearanceM = 0.012;   // wanted gap between an open finger and an obstacle
-constexpr double kTipAboveTopM = 0.02;        // fingertips above the object's top while approaching
+constexpr double kTipAboveTopM = 0.015;       // fingertips above the object's top while approaching
 constexpr double kGraspMinAboveBottomM = robot::kTipBelowGraspM + 0.002;
 constexpr double kGraspBelowTopM = robot::kPalmBehindGraspM - 0.01;  // palm stays 1 cm above the top
 constexpr double kOpenMarginM = 0.012;        // opening needed beyond the object's width to descend
@@ -210,6 +210,15 @@ Geometry measure(const ExpertInput& in, double current_yaw) {
   return g;
 }
 
+// Highest grasp-centre height the arm reaches top-down above xy (wrist within reach).
+double highest_reachable_z(const Eigen::Vector2d& xy) {
+  const Eigen::Vector3d shoulder = robot::shoulder_position_world();
+  const double horizontal = (xy - shoulder.head<2>()).norm();
+  const double r = robot::kMaxWristReachM;
+  if (horizontal >= r) return 0.0;
+  return shoulder.z() + std::sqrt(r * r - horizontal * horizontal) - robot::kWristToGraspM;
+}
+
 // Is the object resting on the receptacle, inside its footprint?
 bool resting_on_receptacle(const Geometry& g) {
   const double xy = (g.object_centre - g.receptacle_centre).head<2>().norm();
@@ -258,7 +267,10 @@ Action ScriptedExpert::act(const ExpertInput& in) {
 
   const Eigen::Matrix3d grasp_rotation = robot::top_down_rotation(g.grasp_yaw);
   const double z_clear = g.object_top_z + robot::kTipBelowGraspM + 0.005;  // tips clear of the object
-  const double z_pre = std::max(g.grasp_z + params_.approach_height_m, g.object_top_z + robot::kTipBelowGraspM + kTipAboveTopM);
+  double z_pre = std::max(g.grasp_z + params_.approach_height_m, g.object_top_z + robot::kTipBelowGraspM + kTipAboveTopM);
+  // Far out the arm cannot come down top-down from high up: approach as high as it reaches,
+  // but not lower than fingertips clear of the object's top.
+  z_pre = std::max(std::min(z_pre, highest_reachable_z(g.grasp_xy) - 0.003), z_clear + 0.002);
 
   if (phase_ == "approach" || phase_ == "descend") {
     const double xy_error = (tp.head<2>() - g.grasp_xy).norm();

@@ -268,7 +268,9 @@ struct PhysicsWorld::Impl {
       dBodySetMass(finger_body[f], &m);
       dGeomID g = dCreateBox(space, kPadWidthM, kPadThicknessM, kPadLengthM);
       dGeomSetBody(g, finger_body[f]);
-      set_bits(g, kCatFinger, kCatTable | kCatReceptacle | kCatObject);
+      // Fingers pass through receptacles: an object pinched between a finger (held rigidly by the
+      // kinematic palm) and a static rim gets unbounded forces and is shot away.
+      set_bits(g, kCatFinger, kCatTable | kCatObject);
       GeomInfo info;
       info.role = Role::Finger;
       info.index = f;
@@ -371,6 +373,7 @@ struct PhysicsWorld::Impl {
     dSpaceCollide(space, this, &Impl::near_callback);
     dWorldStep(world, kPhysicsDtS);
     dJointGroupEmpty(contact_group);
+    limit_object_speeds();
     for (int i = 0; i < feedback_used; ++i) {
       const FeedbackOwner& o = feedback_owner[i];
       const Eigen::Vector3d f(feedback[i].f1[0], feedback[i].f1[1], feedback[i].f1[2]);
@@ -380,6 +383,26 @@ struct PhysicsWorld::Impl {
     q = q_next;
     frames = next;
     ++substeps;
+  }
+
+  // Nothing in the cell legitimately moves faster than this; a solver blow-up (an object pinched
+  // between the kinematic arm and something static) is capped instead of flinging the object away.
+  void limit_object_speeds() {
+    constexpr double kMaxSpeedMps = 3.0, kMaxSpinRadps = 60.0;
+    for (const ObjectSlot& o : objects) {
+      const dReal* v = dBodyGetLinearVel(o.body);
+      const double speed = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+      if (speed > kMaxSpeedMps) {
+        const double k = kMaxSpeedMps / speed;
+        dBodySetLinearVel(o.body, v[0] * k, v[1] * k, v[2] * k);
+      }
+      const dReal* w = dBodyGetAngularVel(o.body);
+      const double spin = std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+      if (spin > kMaxSpinRadps) {
+        const double k = kMaxSpinRadps / spin;
+        dBodySetAngularVel(o.body, w[0] * k, w[1] * k, w[2] * k);
+      }
+    }
   }
 
   static void near_callback(void* data, dGeomID g1, dGeomID g2) {
@@ -457,7 +480,8 @@ struct PhysicsWorld::Impl {
       dContact& c = contact_buffer[i];
       c.surface.mode = dContactApprox1 | dContactSoftCFM | dContactSoftERP | (rolling ? dContactRolling : 0);
       c.surface.mu = mu;
-      c.surface.soft_cfm = params.soft_cfm;
+      // Fingertips on the table: softer, so a palm driven down does not build up huge forces.
+      c.surface.soft_cfm = a->role == Role::Finger ? 10.0 * params.soft_cfm : params.soft_cfm;
       c.surface.soft_erp = params.soft_erp;
       c.surface.bounce = 0.0;
       c.surface.rho = c.surface.rho2 = c.surface.rhoN = params.rolling_friction;
@@ -708,7 +732,7 @@ int PhysicsWorld::add_receptacle(const ReceptacleSpec& spec, double x_m, double 
   to_ode(geom_pose.linear(), r);
   dGeomSetPosition(slot.geom, geom_pose.translation().x(), geom_pose.translation().y(), geom_pose.translation().z());
   dGeomSetRotation(slot.geom, r);
-  Impl::set_bits(slot.geom, kCatReceptacle, kCatObject | kCatFinger);
+  Impl::set_bits(slot.geom, kCatReceptacle, kCatObject);
   m.new_geom_info(slot.geom, info);
   m.receptacles.push_back(slot);
   return info.index;

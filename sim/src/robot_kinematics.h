@@ -30,7 +30,7 @@ constexpr double kWristToRotateM = 0.065;
 constexpr double kRotateToGraspM = 0.095;     // wrist angle joint -> grasp centre = 0.16
 constexpr double kWristToGraspM = kWristToRotateM + kRotateToGraspM;
 // Reach of the wrist-angle joint from the shoulder joint (with a margin to the straight arm).
-constexpr double kMaxWristReachM = 0.49;
+constexpr double kMaxWristReachM = 0.50;
 constexpr double kMinWristReachM = 0.12;
 
 // Finger pads in the grasp-centre frame (z along the fingers, y the jaw axis). The pads run from
