@@ -17,8 +17,8 @@ namespace {
 constexpr double kDegToRad = M_PI / 180.0;
 
 // Free area used for the Obj. Rep. teleport: reachable and in view.
-constexpr double kRepositionHalfX_m = 0.12;
-constexpr double kRepositionHalfY_m = 0.15;
+constexpr double kRepositionHalfX_m = 0.13;
+constexpr double kRepositionHalfY_m = 0.16;
 // Clearance between an object's footprint and a receptacle's rim at the start.
 constexpr double kStartClearance_m = 0.015;
 constexpr double kMinObjectSeparation_m = 0.07;
@@ -333,28 +333,33 @@ EpisodeSetup TaskSuite::sample(const TaskSpec& task, const Catalog& catalog, uin
     setup.joint_offsets_rad[kJointCount - 1] =
         task.wrist_offsets_rad[robot_rng.below(static_cast<uint32_t>(task.wrist_offsets_rad.size()))];
 
-  // Obj. Rep.: a far place, clear of every receptacle, at reposition_step.
+  // Obj. Rep.: a far place at reposition_step: its centre at least reposition_min_distance_m from
+  // where the object was and reposition_min_receptacle_distance_m from every receptacle's rim,
+  // its footprint clear of them. Candidates on a 1 cm lattice of the free area; one drawn
+  // uniformly among the valid ones, so a valid place is always found when one exists.
   if (task.reposition_step > 0) {
     const auto& target = setup.objects[0];
     const Eigen::Vector3d h = chosen_objects[0]->shape.half_extents_m();
-    bool found = false;
-    for (int attempt = 0; attempt < kLayoutAttempts && !found; ++attempt) {
-      const double x = layout_rng.uniform(-kRepositionHalfX_m, kRepositionHalfX_m);
-      const double y = layout_rng.uniform(-kRepositionHalfY_m, kRepositionHalfY_m);
-      const double yaw =
-          task.object_yaws_deg[layout_rng.below(static_cast<uint32_t>(task.object_yaws_deg.size()))] * kDegToRad;
-      bool ok = std::hypot(x - target.x_m, y - target.y_m) >= task.reposition_min_distance_m;
-      for (size_t k = 0; k < setup.receptacles.size() && ok; ++k)
-        ok = distance_to_footprint({setup.receptacles[k].x_m, setup.receptacles[k].y_m}, {x, y}, yaw, h) >=
-             footprint_radius(chosen_receptacles[k]->shape) + task.reposition_min_receptacle_distance_m;
-      for (size_t k = 1; k < setup.objects.size() && ok; ++k)
-        ok = std::hypot(x - setup.objects[k].x_m, y - setup.objects[k].y_m) >= kMinObjectSeparation_m;
-      if (ok) {
-        setup.reposition_to = {target.id, x, y, yaw};
-        found = true;
+    const double yaw =
+        task.object_yaws_deg[layout_rng.below(static_cast<uint32_t>(task.object_yaws_deg.size()))] * kDegToRad;
+    std::vector<Eigen::Vector2d> valid;
+    for (double x = -kRepositionHalfX_m; x <= kRepositionHalfX_m + 1e-9; x += 0.01)
+      for (double y = -kRepositionHalfY_m; y <= kRepositionHalfY_m + 1e-9; y += 0.01) {
+        bool ok = std::hypot(x - target.x_m, y - target.y_m) >= task.reposition_min_distance_m;
+        for (size_t k = 0; k < setup.receptacles.size() && ok; ++k) {
+          const Eigen::Vector2d r(setup.receptacles[k].x_m, setup.receptacles[k].y_m);
+          const double rim = footprint_radius(chosen_receptacles[k]->shape);
+          ok = (Eigen::Vector2d(x, y) - r).norm() >= rim + task.reposition_min_receptacle_distance_m &&
+               distance_to_footprint(r, {x, y}, yaw, h) >= rim + kStartClearance_m;
+        }
+        for (size_t k = 1; k < setup.objects.size() && ok; ++k)
+          ok = std::hypot(x - setup.objects[k].x_m, y - setup.objects[k].y_m) >= kMinObjectSeparation_m;
+        if (ok) valid.emplace_back(x, y);
       }
-    }
-    if (!found) throw std::runtime_error("task '" + task.id + "': no reposition target for seed " + std::to_string(seed));
+    if (valid.empty())
+      throw std::runtime_error("task '" + task.id + "': no reposition target for seed " + std::to_string(seed));
+    const Eigen::Vector2d p = valid[layout_rng.below(static_cast<uint32_t>(valid.size()))];
+    setup.reposition_to = {target.id, p.x(), p.y(), yaw};
     setup.reposition_step = task.reposition_step;
   }
 
