@@ -18,6 +18,7 @@
 #include <algorithm>
 #include <cstdlib>
 #include <cstring>
+#include <map>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -67,9 +68,10 @@ Eigen::Matrix4d projection_from_intrinsics(const CameraIntrinsics& k) {
   return m;
 }
 
-// Lighting work that varies slowly is done per vertex (ambient, half vector); per fragment:
-// one texture fetch, one bilinear shadow comparison (2x2 PCF), Lambert and specular. This keeps
-// llvmpipe's fragment cost near the texture fetch (see the renderer's measured timings).
+// Lighting work that varies slowly is done per vertex (ambient, half vector); per fragment: one
+// texture fetch, 1, 2 or 4 bilinear shadow comparisons (2x2 PCF each; Lighting::shadow_taps, one
+// program variant each), Lambert and specular. In llvmpipe the texture and shadow fetches are
+// most of the fragment cost.
 const char* kVertexShader = R"(#version 330 core
 layout(location = 0) in vec3 a_position;
 layout(location = 1) in vec3 a_normal;
@@ -101,7 +103,8 @@ void main() {
 }
 )";
 
-const char* kFragmentShader = R"(#version 330 core
+// Compiled with "#version 330 core" and "#define SHADOW_TAPS n" in front.
+const char* kFragmentShader = R"(
 in vec3 v_normal;
 in vec2 v_uv;
 in vec3 v_light;
@@ -116,6 +119,7 @@ uniform vec3 u_to_light;
 uniform vec3 u_key;
 uniform float u_specular;
 uniform float u_shadow_bias;
+uniform float u_shadow_texel;
 uniform uint u_segment;
 layout(location = 0) out vec4 o_color;
 layout(location = 1) out uint o_segment;
@@ -123,7 +127,19 @@ void main() {
   vec3 albedo = u_textured ? texture(u_texture, v_uv).rgb : u_color;
   vec3 n = normalize(v_normal);
   float lambert = max(dot(n, u_to_light), 0.0);
-  float lit = u_shadows ? texture(u_shadow_map, vec3(v_light.xy, v_light.z - u_shadow_bias)) : 1.0;
+  float lit = 1.0;
+  if (u_shadows) {
+    vec3 p = vec3(v_light.xy, v_light.z - u_shadow_bias);
+    float d = u_shadow_texel;
+#if SHADOW_TAPS == 1
+    lit = texture(u_shadow_map, p);
+#elif SHADOW_TAPS == 2
+    lit = 0.5 * (texture(u_shadow_map, p + vec3(-0.5 * d, -0.5 * d, 0.0)) + texture(u_shadow_map, p + vec3(0.5 * d, 0.5 * d, 0.0)));
+#else
+    lit = 0.25 * (texture(u_shadow_map, p + vec3(-d, -d, 0.0)) + texture(u_shadow_map, p + vec3(d, -d, 0.0)) +
+                  texture(u_shadow_map, p + vec3(-d, d, 0.0)) + texture(u_shadow_map, p + vec3(d, d, 0.0)));
+#endif
+  }
   // Blinn-Phong with exponent 32 by repeated squaring (pow() is costly in llvmpipe).
   float s = max(dot(n, normalize(v_half)), 0.0);
   s *= s; s *= s; s *= s; s *= s; s *= s;
@@ -196,12 +212,17 @@ struct Renderer::Impl {
   GLuint fbo = 0, color_rb = 0, segment_rb = 0, depth_rb = 0;
   GLuint shadow_fbo = 0, shadow_texture = 0;
   int shadow_px = 0;
-  GLuint program = 0, shadow_program = 0;
+  GLuint shadow_program = 0;
 
   struct Uniforms {
     GLint clip_from_mesh, world_from_mesh, normal_world_from_mesh, light_clip_from_world, texture, shadow_map,
-        textured, shadows, color, eye_world, to_light, key, sky, ground, specular, shadow_bias, segment;
-  } u{};
+        textured, shadows, color, eye_world, to_light, key, sky, ground, specular, shadow_bias, shadow_texel, segment;
+  };
+  struct ColourProgram {
+    GLuint id = 0;
+    Uniforms u{};
+  };
+  std::map<int, ColourProgram> colour_programs;  // by shadow taps, built on first use
   GLint shadow_clip_from_mesh = -1;
 
   struct GpuMesh {
@@ -296,18 +317,28 @@ struct Renderer::Impl {
     check_gl("create_shadow_map");
   }
 
+  const ColourProgram& colour_program(int taps) {
+    auto found = colour_programs.find(taps);
+    if (found != colour_programs.end()) return found->second;
+    const std::string source = "#version 330 core\n#define SHADOW_TAPS " + std::to_string(taps) + "\n" + kFragmentShader;
+    ColourProgram p;
+    p.id = link(kVertexShader, source.c_str(), "colour shader");
+    auto at = [&](const char* name) { return glGetUniformLocation(p.id, name); };
+    p.u = {at("u_clip_from_mesh"), at("u_world_from_mesh"), at("u_normal_world_from_mesh"), at("u_light_clip_from_world"),
+           at("u_texture"), at("u_shadow_map"), at("u_textured"), at("u_shadows"), at("u_color"), at("u_eye_world"),
+           at("u_to_light"), at("u_key"), at("u_sky"), at("u_ground"), at("u_specular"), at("u_shadow_bias"),
+           at("u_shadow_texel"), at("u_segment")};
+    glUseProgram(p.id);
+    glUniform1i(p.u.texture, 0);
+    glUniform1i(p.u.shadow_map, 1);
+    check_gl("colour_program");
+    return colour_programs[taps] = p;
+  }
+
   void create_programs() {
-    program = link(kVertexShader, kFragmentShader, "colour shader");
-    auto at = [&](const char* name) { return glGetUniformLocation(program, name); };
-    u = {at("u_clip_from_mesh"), at("u_world_from_mesh"), at("u_normal_world_from_mesh"), at("u_light_clip_from_world"),
-         at("u_texture"), at("u_shadow_map"), at("u_textured"), at("u_shadows"), at("u_color"), at("u_eye_world"),
-         at("u_to_light"), at("u_key"), at("u_sky"), at("u_ground"), at("u_specular"), at("u_shadow_bias"),
-         at("u_segment")};
+    colour_program(lighting.shadow_taps);
     shadow_program = link(kShadowVertexShader, kShadowFragmentShader, "shadow shader");
     shadow_clip_from_mesh = glGetUniformLocation(shadow_program, "u_clip_from_mesh");
-    glUseProgram(program);
-    glUniform1i(u.texture, 0);
-    glUniform1i(u.shadow_map, 1);
     check_gl("create_programs");
   }
 
@@ -400,6 +431,8 @@ size_t Renderer::last_triangle_count() const { return impl_->last_triangles; }
 void Renderer::set_lighting(const Lighting& lighting) {
   if (lighting.shadow_map_px < 16 || lighting.shadow_map_px > 8192)
     throw std::invalid_argument("Renderer::set_lighting: shadow_map_px must be in 16..8192");
+  if (lighting.shadow_taps != 1 && lighting.shadow_taps != 2 && lighting.shadow_taps != 4)
+    throw std::invalid_argument("Renderer::set_lighting: shadow_taps must be 1, 2 or 4");
   if (!(lighting.shadow_radius_m > 0)) throw std::invalid_argument("Renderer::set_lighting: shadow_radius_m must be > 0");
   if (!(lighting.direction_to_light_world.norm() > 0))
     throw std::invalid_argument("Renderer::set_lighting: direction_to_light_world must be non-zero");
@@ -506,6 +539,7 @@ int Renderer::add_texture_file(const std::string& path) {
 void Renderer::render(const Camera& camera, const std::vector<Drawable>& drawables, uint8_t* rgb_out,
                       uint8_t* segment_out) {
   Impl& im = *impl_;
+  if (rgb_out == nullptr) throw std::invalid_argument("Renderer::render: rgb_out is null");
   if (camera.intrinsics.width != im.width || camera.intrinsics.height != im.height)
     throw std::invalid_argument("Renderer::render: camera is " + std::to_string(camera.intrinsics.width) + "x" +
                                 std::to_string(camera.intrinsics.height) + ", renderer " + std::to_string(im.width) + "x" +
@@ -529,22 +563,25 @@ void Renderer::render(const Camera& camera, const std::vector<Drawable>& drawabl
   }
   glClear(GL_DEPTH_BUFFER_BIT);
 
-  glUseProgram(im.program);
+  const Impl::ColourProgram& program = im.colour_program(light.shadow_taps);
+  const Impl::Uniforms& u = program.u;
+  glUseProgram(program.id);
   const Eigen::Matrix4d clip_from_world =
       projection_from_intrinsics(camera.intrinsics) * camera.world_from_camera.inverse().matrix();
   const Eigen::Vector3f eye = camera.world_from_camera.translation().cast<float>();
   const Eigen::Vector3f to_light = light.direction_to_light_world.normalized();
   const Eigen::Matrix4f light_clip_f = to_float(light_clip);
-  glUniformMatrix4fv(im.u.light_clip_from_world, 1, GL_FALSE, light_clip_f.data());
-  glUniform3fv(im.u.eye_world, 1, eye.data());
-  glUniform3fv(im.u.to_light, 1, to_light.data());
-  glUniform3fv(im.u.key, 1, light.key_rgb.data());
-  glUniform3fv(im.u.sky, 1, light.ambient_sky_rgb.data());
-  glUniform3fv(im.u.ground, 1, light.ambient_ground_rgb.data());
-  glUniform1f(im.u.specular, light.specular);
-  glUniform1i(im.u.shadows, light.shadows ? 1 : 0);
+  glUniformMatrix4fv(u.light_clip_from_world, 1, GL_FALSE, light_clip_f.data());
+  glUniform3fv(u.eye_world, 1, eye.data());
+  glUniform3fv(u.to_light, 1, to_light.data());
+  glUniform3fv(u.key, 1, light.key_rgb.data());
+  glUniform3fv(u.sky, 1, light.ambient_sky_rgb.data());
+  glUniform3fv(u.ground, 1, light.ambient_ground_rgb.data());
+  glUniform1f(u.specular, light.specular);
+  glUniform1i(u.shadows, light.shadows ? 1 : 0);
+  glUniform1f(u.shadow_texel, 1.0f / float(im.shadow_px));
   // Depth bias of ~1.5 shadow-map texels in light-space depth units (the map spans 2r + 1 m).
-  glUniform1f(im.u.shadow_bias, float(1.5 * 2.0 * light.shadow_radius_m / im.shadow_px / (2.0 * light.shadow_radius_m + 1.0)));
+  glUniform1f(u.shadow_bias, float(1.5 * 2.0 * light.shadow_radius_m / im.shadow_px / (2.0 * light.shadow_radius_m + 1.0)));
   glActiveTexture(GL_TEXTURE1);
   glBindTexture(GL_TEXTURE_2D, im.shadow_texture);
   glActiveTexture(GL_TEXTURE0);
@@ -569,13 +606,13 @@ void Renderer::render(const Camera& camera, const std::vector<Drawable>& drawabl
     const Eigen::Matrix4f clip = to_float(clip_from_world * world_from_mesh);
     const Eigen::Matrix4f world = to_float(world_from_mesh);
     const Eigen::Matrix3f normal_matrix = d.world_from_mesh.linear().inverse().transpose().cast<float>();
-    glUniformMatrix4fv(im.u.clip_from_mesh, 1, GL_FALSE, clip.data());
-    glUniformMatrix4fv(im.u.world_from_mesh, 1, GL_FALSE, world.data());
-    glUniformMatrix3fv(im.u.normal_world_from_mesh, 1, GL_FALSE, normal_matrix.data());
-    glUniform1i(im.u.textured, d.texture >= 0 ? 1 : 0);
+    glUniformMatrix4fv(u.clip_from_mesh, 1, GL_FALSE, clip.data());
+    glUniformMatrix4fv(u.world_from_mesh, 1, GL_FALSE, world.data());
+    glUniformMatrix3fv(u.normal_world_from_mesh, 1, GL_FALSE, normal_matrix.data());
+    glUniform1i(u.textured, d.texture >= 0 ? 1 : 0);
     if (d.texture >= 0) glBindTexture(GL_TEXTURE_2D, im.textures[d.texture]);
-    glUniform3fv(im.u.color, 1, d.color_rgb.data());
-    glUniform1ui(im.u.segment, d.segment_id);
+    glUniform3fv(u.color, 1, d.color_rgb.data());
+    glUniform1ui(u.segment, d.segment_id);
     glBindVertexArray(m.vao);
     glDrawElements(GL_TRIANGLES, m.index_count, GL_UNSIGNED_INT, nullptr);
     triangles += size_t(m.index_count) / 3;

@@ -397,9 +397,10 @@ TEST(Renderer, CellSceneTiming) {
     double wall_ms, cpu_ms;
     size_t triangles;
   };
-  auto time = [&](const std::vector<Drawable>& drawables, bool segments, bool shadows, const char* png) {
+  auto time = [&](const std::vector<Drawable>& drawables, bool segments, int shadow_taps, const char* png) {
     Lighting lighting;
-    lighting.shadows = shadows;
+    lighting.shadows = shadow_taps > 0;
+    lighting.shadow_taps = std::max(1, shadow_taps);
     renderer.set_lighting(lighting);
     Frame f;
     renderer.render(cell_camera(), drawables, f.rgb.data(), f.seg.data());  // warm-up (shader variants)
@@ -420,12 +421,13 @@ TEST(Renderer, CellSceneTiming) {
   std::printf("[ render ] %s\n", renderer.gl_info().c_str());
   double cell_ms = 0;
   for (const auto& [name, drawables] : {std::pair<const char*, const std::vector<Drawable>&>{"cell", scene}, {"dense", dense}}) {
-    const Timing with = time(drawables, true, true, name), without = time(drawables, false, true, nullptr),
-                 no_shadows = time(drawables, true, false, nullptr);
+    const int taps = Lighting{}.shadow_taps;
+    const Timing with = time(drawables, true, taps, name), without = time(drawables, false, taps, nullptr),
+                 hard = time(drawables, true, 1, nullptr), no_shadows = time(drawables, true, 0, nullptr);
     std::printf("[ render ] %-5s %zu drawables, %zu triangles, render_ms p50 wall/cpu: %.2f/%.2f with segmentation, "
-                "%.2f/%.2f without, %.2f/%.2f with segmentation and no shadows\n",
+                "%.2f/%.2f without; with segmentation: %.2f/%.2f with 1 shadow tap (default %d), %.2f/%.2f no shadows\n",
                 name, drawables.size(), with.triangles, with.wall_ms, with.cpu_ms, without.wall_ms, without.cpu_ms,
-                no_shadows.wall_ms, no_shadows.cpu_ms);
+                hard.wall_ms, hard.cpu_ms, taps, no_shadows.wall_ms, no_shadows.cpu_ms);
     if (cell_ms == 0) cell_ms = with.wall_ms;
   }
   EXPECT_LT(cell_ms, 60.0);

@@ -82,8 +82,8 @@ enum SegmentId : uint8_t {
   kSegmentOtherReceptacle = 6,
 };
 
-// One directional key light with soft shadows (shadow map + PCF), a sky/ground ambient fill,
-// Lambert diffuse and a mild Blinn-Phong specular.
+// One directional key light with soft shadows (shadow map, percentage-closer filtering), a
+// sky/ground ambient fill, Lambert diffuse and a mild Blinn-Phong specular.
 struct Lighting {
   Eigen::Vector3f direction_to_light_world = Eigen::Vector3f(0.45f, 0.3f, 1.0f).normalized();
   Eigen::Vector3f key_rgb = Eigen::Vector3f(0.78f, 0.77f, 0.74f);
@@ -93,6 +93,9 @@ struct Lighting {
   Eigen::Vector3f background_rgb = Eigen::Vector3f(0.6f, 0.63f, 0.67f);
   bool shadows = true;
   int shadow_map_px = 512;
+  // Bilinear shadow-map comparisons per fragment, a texel apart: 1 (hard, stair-stepped edges),
+  // 2 or 4 (soft edges).
+  int shadow_taps = 2;
   // The shadow map covers a square of +-shadow_radius_m around shadow_center_world (seen from the
   // light): the work area, the table near it and the robot.
   Eigen::Vector3f shadow_center_world = Eigen::Vector3f(-0.1f, 0.0f, 0.0f);
