@@ -16,6 +16,7 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <map>
@@ -193,7 +194,11 @@ GLuint link(const char* vertex, const char* fragment, const char* name) {
 
 void check_gl(const char* where) {
   const GLenum error = glGetError();
-  if (error != GL_NO_ERROR) throw std::runtime_error(std::string("Renderer: GL error 0x") + std::to_string(error) + " in " + where);
+  if (error != GL_NO_ERROR) {
+    char code[16];
+    std::snprintf(code, sizeof code, "0x%04x", error);
+    throw std::runtime_error(std::string("Renderer: GL error ") + code + " in " + where);
+  }
 }
 
 Eigen::Matrix4f to_float(const Eigen::Matrix4d& m) { return m.cast<float>(); }
@@ -207,7 +212,6 @@ struct Renderer::Impl {
   int width = 0, height = 0;
   OSMesaContext context = nullptr;
   std::vector<uint8_t> default_buffer;  // OSMesa needs a bound buffer; drawing goes to the FBO
-  int gl_major = 0, gl_minor = 0;
 
   GLuint fbo = 0, color_rb = 0, segment_rb = 0, depth_rb = 0;
   GLuint shadow_fbo = 0, shadow_texture = 0;
@@ -256,11 +260,7 @@ struct Renderer::Impl {
                              OSMESA_ACCUM_BITS, 0, OSMESA_PROFILE, OSMESA_CORE_PROFILE,
                              OSMESA_CONTEXT_MAJOR_VERSION, major, OSMESA_CONTEXT_MINOR_VERSION, minor, 0};
       context = OSMesaCreateContextAttribs(attribs, nullptr);
-      if (context) {
-        gl_major = major;
-        gl_minor = minor;
-        break;
-      }
+      if (context) break;
     }
     if (!context) throw std::runtime_error("Renderer: OSMesaCreateContextAttribs failed for GL 4.5 and 3.3 core");
     default_buffer.assign(4, 0);
