@@ -43,7 +43,7 @@ struct Env::OverlaySource {
 };
 
 Camera Env::default_camera(const CameraIntrinsics& intrinsics) {
-  return Camera::look_at(Eigen::Vector3d(0.40, -0.14, 0.40), Eigen::Vector3d(-0.07, 0.0, 0.0), intrinsics);
+  return Camera::look_at(Eigen::Vector3d(0.50, -0.24, 0.54), Eigen::Vector3d(-0.09, 0.0, 0.08), intrinsics);
 }
 
 Env::Env(const Catalog& catalog, const TaskSuite& suite, const EnvOptions& options)
