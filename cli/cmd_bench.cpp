@@ -101,7 +101,7 @@ void run_bench_sim(const BenchOptions& o) {
     dds::Writer<msg::SimState> states(participant);
     if (!observations.wait_for_matched(1, std::chrono::seconds(20)))
       throw std::runtime_error("the subscriber process did not match (log: " + log + ")");
-    std::vector<double> render_ms, step_ms;
+    std::vector<double> render_ms, step_ms, overlay_ms;
     msg::SimState& state = states.sample();
     for (int e = 0; e < o.episodes; ++e) {
       env.reset(e % 2 ? "dist_recep" : "training", 2000 + e);
@@ -125,6 +125,13 @@ void run_bench_sim(const BenchOptions& o) {
         render_ms.push_back(env.last_timing().render_ms);
       }
     }
+    // The task overlay (our own per-pixel code, where the SIMD level shows).
+    env.reset("texture_s", 3000);
+    for (int t = 0; t < 40; ++t) {
+      env.step(sim::Action{});
+      overlay_ms.push_back(env.last_timing().overlay_ms);
+    }
+    j["overlay_ms_p50"] = percentile(overlay_ms, 0.5);
     j["render_ms_p50"] = percentile(render_ms, 0.5);
     j["render_ms_p99"] = percentile(render_ms, 0.99);
     j["env_step_ms_p50"] = percentile(step_ms, 0.5);

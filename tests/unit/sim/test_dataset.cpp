@@ -1,0 +1,79 @@
+// The demonstration dataset: write/read round trip byte for byte, and clear errors on bad files.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "ttvla/sim/dataset.h"
+
+using namespace ttvla::sim;
+
+namespace {
+
+DemoEpisode small_episode() {
+  DemoEpisode ep;
+  ep.frame_width = 4;
+  ep.frame_height = 3;
+  ep.instruction = "put carrot on yellow plate";
+  for (int t = 0; t < 5; ++t) {
+    DemoStep s;
+    s.rgb.resize(4 * 3 * 3);
+    for (size_t i = 0; i < s.rgb.size(); ++i) s.rgb[i] = static_cast<uint8_t>(t * 31 + i);
+    s.proprio = {0.1f * t, 0.2f, 0.3f, 1, 0, 0, 0, 0.05f};
+    s.action = {0.01f, -0.02f, 0.0f, 0, 0, 0.1f, t > 2 ? -1.0f : 1.0f};
+    s.expert_action = s.action;
+    s.object_position_m = {0.01f * t, 0.0f, 0.02f};
+    s.stage = static_cast<uint8_t>(t / 2);
+    s.expert_phase = static_cast<uint8_t>(t);
+    ep.steps.push_back(s);
+  }
+  return ep;
+}
+
+}  // namespace
+
+TEST(Dataset, EpisodeRoundTripsExactly) {
+  const std::string path = ::testing::TempDir() + "episode_rt.ttvd.zst";
+  const DemoEpisode ep = small_episode();
+  write_demo_episode(path, ep);
+  const DemoEpisode back = read_demo_episode(path);
+  EXPECT_EQ(back.frame_width, 4u);
+  EXPECT_EQ(back.frame_height, 3u);
+  EXPECT_EQ(back.instruction, ep.instruction);
+  ASSERT_EQ(back.steps.size(), ep.steps.size());
+  for (size_t t = 0; t < ep.steps.size(); ++t) {
+    EXPECT_EQ(back.steps[t].rgb, ep.steps[t].rgb);
+    EXPECT_EQ(back.steps[t].proprio, ep.steps[t].proprio);
+    EXPECT_EQ(back.steps[t].action, ep.steps[t].action);
+    EXPECT_EQ(back.steps[t].object_position_m, ep.steps[t].object_position_m);
+    EXPECT_EQ(back.steps[t].stage, ep.steps[t].stage);
+    EXPECT_EQ(back.steps[t].expert_phase, ep.steps[t].expert_phase);
+  }
+}
+
+TEST(Dataset, ManifestRoundTrips) {
+  const std::string dir = ::testing::TempDir() + "dataset_manifest";
+  std::filesystem::create_directories(dir);
+  write_demo_manifest(dir, 160, 120, {{"episode_000000.ttvd.zst", "training", "put a on b", "carrot", "yellow_plate", 7, 160, true}});
+  uint32_t w = 0, h = 0;
+  const auto infos = read_demo_manifest(dir, &w, &h);
+  EXPECT_EQ(w, 160u);
+  EXPECT_EQ(h, 120u);
+  ASSERT_EQ(infos.size(), 1u);
+  EXPECT_EQ(infos[0].seed, 7u);
+  EXPECT_TRUE(infos[0].success);
+  EXPECT_EQ(infos[0].object, "carrot");
+}
+
+TEST(Dataset, CorruptFilesGiveErrorsNamingThePath) {
+  const std::string garbage = ::testing::TempDir() + "garbage.ttvd.zst";
+  std::ofstream(garbage) << "not zstd at all";
+  try {
+    read_demo_episode(garbage);
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(garbage), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(read_demo_episode(::testing::TempDir() + "missing.ttvd.zst"), std::runtime_error);
+  EXPECT_THROW(read_demo_manifest(::testing::TempDir() + "no_such_dir", nullptr, nullptr), std::runtime_error);
+}
