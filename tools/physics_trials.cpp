@@ -309,8 +309,10 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
     if (trace && std::getenv("TTVLA_TRACE_SUBSTEPS")) {
       for (int k = 0; k < kSubstepsPerControl; ++k) {
         world.settle(1);
-        if (k % 10 == 9)
-          std::printf("    sub %2d ee z %.4f open %.4f touch %d obj (%.4f %.4f %.4f) up (%.3f %.3f %.3f) f %.1f rec %d\n", k,
+        if (k % 10 != 9) continue;
+        const Eigen::Matrix3d re = world.ee_pose().linear();
+          std::printf("    ee yaw %.3f tilt %.3f ", std::atan2(re(1, 0), re(0, 0)), std::acos(-re(2, 2)));
+          std::printf("sub %2d ee z %.4f open %.4f touch %d obj (%.4f %.4f %.4f) up (%.3f %.3f %.3f) f %.1f rec %d\n", k,
                       world.ee_pose().translation().z(), world.gripper_opening_m(), world.object_touches_gripper(0),
                       world.object_pose(0).translation().x(), world.object_pose(0).translation().y(),
                       world.object_pose(0).translation().z(), world.object_pose(0).linear()(2, 0),
@@ -396,6 +398,8 @@ int main(int argc, char** argv) {
             ++t.done_n;
             t.max_done = std::max(t.max_done, out.done_step);
           }
+          if (opt.verbose && out.success && out.done_step > 40)
+            std::printf("SLOW %s %s ep %d: done after %d steps\n", names[n].c_str(), cond.c_str(), ep, out.done_step);
           if (opt.verbose && !out.success)
             std::printf("FAIL %s %s ep %d phase %s %s\n", names[n].c_str(), cond.c_str(), ep, out.phase.c_str(),
                         out.detail.c_str());

@@ -19,7 +19,7 @@ constexpr double kJawWidthSlackM = 0.004;     // candidate yaws this close to th
 constexpr double kFingerClearanceM = 0.012;   // wanted gap between an open finger and an obstacle
 constexpr double kTipAboveTopM = 0.015;       // fingertips above the object's top while approaching
 constexpr double kGraspMinAboveBottomM = robot::kTipBelowGraspM + 0.002;
-constexpr double kGraspBelowTopM = robot::kPalmBehindGraspM - 0.01;  // palm stays 1 cm above the top
+constexpr double kGraspBelowTopM = robot::kPalmBehindGraspM - 0.005;  // palm stays 5 mm above the top
 constexpr double kOpenMarginM = 0.012;        // opening needed beyond the object's width to descend
 constexpr double kMaxYawFromRadialRad = M_PI / 2 + 0.6;
 constexpr double kOpenJawM = 0.075;           // PhysicsParams::max_opening_m
@@ -198,8 +198,9 @@ Geometry measure(const ExpertInput& in, double current_yaw) {
   g.object_centre = in.object_pose.translation();
   g.object_top_z = g.object_centre.z() + shape_support_world_m(in.object_shape, in.object_pose, up);
   g.object_bottom_z = g.object_centre.z() - shape_support_world_m(in.object_shape, in.object_pose, -up);
-  // At the widest horizontal section for round shapes (the centre), deep enough for tall ones
-  // (palm above the top), fingertips above whatever the object stands on.
+  // At the centre (the widest section of round shapes; and with the jaw axis through the centre of
+  // mass nothing twists the object about it: ODE's friction does not reliably resist that torque),
+  // higher only where the palm would touch the top, fingertips above whatever the object stands on.
   g.grasp_z = std::max({g.object_centre.z(), g.object_top_z - kGraspBelowTopM,
                         g.object_bottom_z + kGraspMinAboveBottomM});
   plan_grasp(in, current_yaw, &g);

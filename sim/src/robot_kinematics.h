@@ -37,7 +37,7 @@ constexpr double kMinWristReachM = 0.12;
 // kTipBelowGraspM beyond the grasp centre back to the palm's underside.
 constexpr double kPadWidthM = 0.022;       // along ee x
 constexpr double kPadThicknessM = 0.01;    // along ee y
-constexpr double kPadLengthM = 0.06;       // along ee z
+constexpr double kPadLengthM = 0.07;       // along ee z
 constexpr double kTipBelowGraspM = 0.015;
 constexpr double kPalmBehindGraspM = kPadLengthM - kTipBelowGraspM;
 
