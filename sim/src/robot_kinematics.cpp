@@ -133,7 +133,8 @@ IkResult solve_ik(const Eigen::Isometry3d& target, const Joints& seed, const IkO
     if (result.rotation_error_rad > options.max_step_rotation_rad)
       e_r *= options.max_step_rotation_rad / result.rotation_error_rad;
     Eigen::Matrix<double, 6, 1> e;
-    e << e_p, e_r;
+    e.head<3>() = e_p;
+    e.tail<3>() = e_r;
     const Eigen::Matrix<double, 6, kJointCount> j = jacobian(frames);
     Eigen::Matrix<double, 6, 6> jjt = j * j.transpose();
     jjt.diagonal().array() += options.damping * options.damping;
