@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <map>
 #include <sstream>
 #include <stdexcept>
@@ -212,7 +213,15 @@ ExpertInput expert_input(const PhysicsWorld& w) {
   return in;
 }
 
-Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon, double* physics_s, bool trace) {
+// CPU time of this thread: the physics rate without the noise of other processes on the machine.
+double thread_cpu_s() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
+}
+
+Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon, double* physics_s, double* physics_cpu_s,
+                    bool trace) {
   std::array<double, kJointCount> offsets{};
   if (e.robot_pose) {
     const double arm[] = {-0.15, -0.08, 0.0, 0.08, 0.15};
@@ -305,6 +314,7 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
                   a.values[3], a.values[4], a.values[5], a.values[6]);
     }
     const auto t0 = std::chrono::steady_clock::now();
+    const double c0 = thread_cpu_s();
     world.apply_action(a);
     if (trace && std::getenv("TTVLA_TRACE_SUBSTEPS")) {
       for (int k = 0; k < kSubstepsPerControl; ++k) {
@@ -323,6 +333,7 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
       world.step_control();
     }
     *physics_s += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    *physics_cpu_s += thread_cpu_s() - c0;
     if (out.done_step < 0 && expert.phase() == "done" && world.object_placed_on(0, 0)) out.done_step = step + 1;
   }
   out.success = world.object_placed_on(0, 0);
@@ -361,7 +372,7 @@ int main(int argc, char** argv) {
     }
     PhysicsWorld world;
     std::map<std::string, std::map<std::string, Tally>> table;
-    double physics_s = 0.0;
+    double physics_s = 0.0, physics_cpu_s = 0.0;
     const long long substeps0 = world.substeps_run();
     for (const std::string& cond : opt.conditions) {
       for (size_t n = 0; n < names.size(); ++n) {
@@ -389,7 +400,7 @@ int main(int argc, char** argv) {
           e.second_object = e.second_receptacle = cond == "multi";
           if (!opt.only.empty() && std::find(opt.only.begin(), opt.only.end(), names[n]) == opt.only.end()) continue;
           if (opt.trace_episode >= 0 && ep != opt.trace_episode) continue;
-          const Outcome out = run_episode(world, e, erng, opt.horizon, &physics_s, opt.trace_episode >= 0);
+          const Outcome out = run_episode(world, e, erng, opt.horizon, &physics_s, &physics_cpu_s, opt.trace_episode >= 0);
           Tally& t = table[names[n]][cond];
           ++t.n;
           t.ok += out.success;
@@ -429,8 +440,10 @@ int main(int argc, char** argv) {
     std::printf("cells: successes/episodes rate (mean, max steps until placed and done)\n");
     std::printf("overall %d/%d = %.2f%%, worst cell %.1f%%\n", all_ok, all_n, 100.0 * all_ok / std::max(1, all_n),
                 100.0 * worst);
-    std::printf("physics: %lld substeps in %.2f s = %.0f substeps/s (%.2f ms per control step)\n", substeps, physics_s,
-                substeps / std::max(1e-9, physics_s), 1e3 * physics_s / std::max(1.0, substeps / 100.0));
+    std::printf("physics (apply_action + step_control): %lld substeps, wall %.2f s = %.0f substeps/s, thread CPU %.2f s = "
+                "%.0f substeps/s (%.2f ms CPU per control step)\n",
+                substeps, physics_s, substeps / std::max(1e-9, physics_s), physics_cpu_s,
+                substeps / std::max(1e-9, physics_cpu_s), 1e3 * physics_cpu_s / std::max(1.0, substeps / 100.0));
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "ttvla-physics-trials: %s\n", e.what());

@@ -2,7 +2,8 @@
 // workspace limits, determinism across resets, contact reporting and speed.
 #include <gtest/gtest.h>
 
-#include <chrono>
+#include <algorithm>
+#include <ctime>
 #include <cmath>
 #include <cstring>
 #include <vector>
@@ -324,8 +325,8 @@ TEST(Physics, ProprioIsEePoseAndOpening) {
 }
 
 TEST(Physics, SubstepsAreFast) {
-  // Arm + gripper + 3 objects + 3 receptacles, one object in the grasp. Measured ~1e5 substeps/s
-  // in Release; the bound is loose for loaded CI machines and debug builds.
+  // Arm + gripper + 3 objects + 3 receptacles, one object in the grasp: measured ~5e4 substeps per
+  // CPU second in Release (100 substeps = one control step in ~2 ms); the bound leaves margin.
   PhysicsWorld w;
   w.reset();
   for (int r = 0; r < 3; ++r) w.add_receptacle(plate(), -0.2 + 0.2 * r, 0.2, 0.0);
@@ -335,14 +336,19 @@ TEST(Physics, SubstepsAreFast) {
   w.settle(50);
   grasp_and_lift(w, 0.0, 0.0, 0.025, kJawAlongX);
   ASSERT_TRUE(w.object_grasped(0));
-  const auto t0 = std::chrono::steady_clock::now();
+  // Thread CPU time, so that other processes on a loaded machine do not count.
+  auto cpu_s = [] {
+    timespec t;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+    return t.tv_sec + 1e-9 * t.tv_nsec;
+  };
+  const double c0 = cpu_s();
   const long long n0 = w.substeps_run();
   move_to(w, {0.05, 0.05, 0.12}, kJawAlongX, true, 10);
-  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  const double rate = (w.substeps_run() - n0) / s;
-  RecordProperty("substeps_per_s", static_cast<int>(rate));
+  const double rate = (w.substeps_run() - n0) / std::max(1e-9, cpu_s() - c0);
+  RecordProperty("substeps_per_cpu_s", static_cast<int>(rate));
 #ifdef NDEBUG
-  EXPECT_GT(rate, 10000.0);
+  EXPECT_GT(rate, 20000.0);
 #endif
 }
 
