@@ -3,15 +3,6 @@
 // writer, TRANSIENT_LOCAL late joiners, callback mode, partitions and timeouts.
 #include <gtest/gtest.h>
 
-#include <fastdds/dds/domain/DomainParticipant.hpp>
-#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
-#include <fastdds/dds/core/status/PublicationMatchedStatus.hpp>
-#include <fastdds/dds/publisher/DataWriter.hpp>
-#include <fastdds/dds/publisher/Publisher.hpp>
-#include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
-#include <fastdds/dds/publisher/qos/PublisherQos.hpp>
-#include <fastdds/dds/topic/TypeSupport.hpp>
-#include <ttvla/msg/ttvlaPubSubTypes.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -24,11 +15,11 @@
 #include "ttvla/common/rng.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/shm.h"
+#include "../support/raw_writer.h"
 
 using namespace ttvla;
 using namespace ttvla::dds;
 using namespace std::chrono_literals;
-namespace fdds = eprosima::fastdds::dds;
 
 namespace {
 
@@ -88,47 +79,7 @@ msg::LoraDelta make_delta(uint32_t version, size_t rows = 64, size_t cols = 48, 
   return d;
 }
 
-// A writer that bypasses ttvla's validation, as a buggy or foreign participant would.
-class RawObservationWriter {
- public:
-  RawObservationWriter(uint32_t domain, const std::string& partition) {
-    load_profiles();
-    auto* factory = fdds::DomainParticipantFactory::get_instance();
-    fdds::DomainParticipantQos pqos;
-    EXPECT_EQ(factory->get_participant_qos_from_profile(profile::kParticipant, pqos), eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK);
-    participant_ = factory->create_participant(domain, pqos);
-    type_ = fdds::TypeSupport(new msg::ObservationPubSubType());
-    type_.register_type(participant_);
-    fdds::PublisherQos pub_qos;
-    pub_qos.partition().push_back(partition.c_str());
-    auto* publisher = participant_->create_publisher(pub_qos);
-    auto* topic = participant_->create_topic(topic::kObservation, type_.get_type_name(), fdds::TOPIC_QOS_DEFAULT);
-    fdds::DataWriterQos wqos;
-    EXPECT_EQ(publisher->get_datawriter_qos_from_profile(profile::kObservationLockstep, wqos), eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK);
-    writer_ = publisher->create_datawriter(topic, wqos);
-  }
-  ~RawObservationWriter() {
-    participant_->delete_contained_entities();
-    fdds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
-  }
-  bool write(msg::Observation& o) { return writer_->write(&o); }
-  // Matching is per side: samples written before *this* writer matched the reader are not sent.
-  bool wait_for_matched(std::chrono::milliseconds timeout) {
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    fdds::PublicationMatchedStatus status;
-    while (std::chrono::steady_clock::now() < deadline) {
-      writer_->get_publication_matched_status(status);
-      if (status.current_count > 0) return true;
-      std::this_thread::sleep_for(5ms);
-    }
-    return false;
-  }
-
- private:
-  fdds::DomainParticipant* participant_ = nullptr;
-  fdds::TypeSupport type_;
-  fdds::DataWriter* writer_ = nullptr;
-};
+using RawObservationWriter = ttvla::testing::RawWriter<msg::Observation, msg::ObservationPubSubType>;
 
 }  // namespace
 
@@ -260,7 +211,7 @@ TEST_F(DdsPubSub, EveryContractTypeArrivesIntact) {
 TEST_F(DdsPubSub, InvalidSamplesAreCountedByReasonAndNeverDelivered) {
   Participant inference(options("inference"));
   Reader<msg::Observation> reader(inference);
-  RawObservationWriter foreign(domain_, partition_);
+  RawObservationWriter foreign(domain_, partition_, topic::kObservation, profile::kObservationLockstep);
   ASSERT_TRUE(reader.wait_for_matched(1, 5s));
   ASSERT_TRUE(foreign.wait_for_matched(5s));
 

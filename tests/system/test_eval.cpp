@@ -10,6 +10,7 @@
 
 TEST(Eval, ExpertRunsASuiteThroughDdsAndWritesResults) {
   const std::string out = ::testing::TempDir() + "ttvla-eval-" + std::to_string(getpid());
+  setenv("TTVLA_PARTITION", ("eval-test-" + std::to_string(getpid())).c_str(), 1);
   std::filesystem::remove_all(out);
   const std::string cmd = std::string(TTVLA_BINARY_DIR) + "/bin/ttvla eval --policy expert --suite training --trials 3 --seed 100 --out " + out + " > " + out + ".log 2>&1";
   ASSERT_EQ(std::system(cmd.c_str()), 0) << "see " << out << ".log";

@@ -7,12 +7,14 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <limits>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/shm.h"
+#include "../support/raw_writer.h"
 
 extern char** environ;
 
@@ -51,12 +53,16 @@ class Service {
 class SimServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    dds::clean_shared_memory();
+    ttvla::dds::clean_shared_memory();
     const char* base = std::getenv("TTVLA_DOMAIN_BASE");
     domain_ = (base ? std::atoi(base) : 40) + 1 + static_cast<int>(getpid() % 50);
     setenv("TTVLA_DOMAIN", std::to_string(domain_).c_str(), 1);
+    // A partition per test process as well: two tests that draw the same domain stay apart.
+    partition_ = "sim-test-" + std::to_string(getpid());
+    setenv("TTVLA_PARTITION", partition_.c_str(), 1);
   }
   int domain_ = 0;
+  std::string partition_;
 };
 
 uint64_t fnv1a(const std::vector<uint8_t>& bytes, uint64_t h = 1469598103934665603ULL) {
@@ -65,7 +71,7 @@ uint64_t fnv1a(const std::vector<uint8_t>& bytes, uint64_t h = 14695981039346656
 }
 
 msg::EpisodeCommand start_command(uint64_t id, const std::string& task, uint64_t seed, uint32_t horizon) {
-  auto c = dds::make_sample<msg::EpisodeCommand>();
+  auto c = ttvla::dds::make_sample<msg::EpisodeCommand>();
   c.episode_id(id);
   c.suite("test");
   c.task(task);
@@ -77,7 +83,7 @@ msg::EpisodeCommand start_command(uint64_t id, const std::string& task, uint64_t
 }
 
 // Waits for the FINISHED or FAILED status of `id`.
-bool final_status(dds::Reader<msg::EpisodeStatus>& statuses, uint64_t id, msg::EpisodeStatus* out,
+bool final_status(ttvla::dds::Reader<msg::EpisodeStatus>& statuses, uint64_t id, msg::EpisodeStatus* out,
                   std::chrono::seconds timeout) {
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   while (std::chrono::steady_clock::now() < deadline) {
@@ -92,10 +98,10 @@ bool final_status(dds::Reader<msg::EpisodeStatus>& statuses, uint64_t id, msg::E
 uint64_t episode_hash(uint64_t seed, uint32_t horizon, int* frames) {
   Service sim("ttvla-sim");
   Service expert("ttvla-expert");
-  dds::Participant participant({.name = "test"});
-  dds::Writer<msg::EpisodeCommand> commands(participant);
-  dds::Reader<msg::EpisodeStatus> statuses(participant);
-  dds::Reader<msg::Observation> observations(participant);
+  ttvla::dds::Participant participant({.name = "test"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ttvla::dds::Reader<msg::Observation> observations(participant);
   EXPECT_TRUE(commands.wait_for_matched(1, 30s));
   EXPECT_TRUE(observations.wait_for_matched(1, 30s));
   EXPECT_TRUE(commands.write(start_command(7, "training", seed, horizon)));
@@ -128,11 +134,11 @@ TEST_F(SimServiceTest, SameSeedGivesIdenticalObservationBytesInSeparateProcesses
 
 TEST_F(SimServiceTest, MissingActionEndsTheEpisodeWithAReason) {
   Service sim("ttvla-sim", {"--action-timeout", "1"});
-  dds::Participant participant({.name = "silent-policy"});
-  dds::Writer<msg::EpisodeCommand> commands(participant);
-  dds::Reader<msg::EpisodeStatus> statuses(participant);
-  dds::Reader<msg::SimState> states(participant);  // looks like a policy ...
-  dds::Writer<msg::Action> actions(participant);   // ... that never answers
+  ttvla::dds::Participant participant({.name = "silent-policy"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ttvla::dds::Reader<msg::SimState> states(participant);  // looks like a policy ...
+  ttvla::dds::Writer<msg::Action> actions(participant);   // ... that never answers
   ASSERT_TRUE(commands.wait_for_matched(1, 30s));
   ASSERT_TRUE(actions.wait_for_matched(1, 30s));
   ASSERT_TRUE(commands.write(start_command(11, "training", 1, 20)));
@@ -145,9 +151,9 @@ TEST_F(SimServiceTest, MissingActionEndsTheEpisodeWithAReason) {
 TEST_F(SimServiceTest, BadCommandsFailWithAReasonAndTheServiceGoesOn) {
   Service sim("ttvla-sim");
   Service expert("ttvla-expert");
-  dds::Participant participant({.name = "test"});
-  dds::Writer<msg::EpisodeCommand> commands(participant);
-  dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ttvla::dds::Participant participant({.name = "test"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
   ASSERT_TRUE(commands.wait_for_matched(1, 30s));
   msg::EpisodeStatus s;
   ASSERT_TRUE(commands.write(start_command(21, "no_such_task", 1, 10)));
@@ -162,4 +168,50 @@ TEST_F(SimServiceTest, BadCommandsFailWithAReasonAndTheServiceGoesOn) {
   ASSERT_TRUE(commands.write(start_command(23, "training", 1, 5)));
   ASSERT_TRUE(final_status(statuses, 23, &s, 60s));
   EXPECT_EQ(s.state(), msg::FINISHED) << s.reason().to_string();
+}
+
+TEST_F(SimServiceTest, InvalidActionsAreRejectedAndTheEpisodeGoesOn) {
+  Service sim("ttvla-sim", {"--action-timeout", "5"});
+  ttvla::dds::Participant participant({.name = "test-policy"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ttvla::dds::Reader<msg::SimState> states(participant);
+  ttvla::dds::Writer<msg::Action> actions(participant);
+  ttvla::testing::RawWriter<msg::Action, msg::ActionPubSubType> foreign(domain_, partition_, ttvla::dds::topic::kAction,
+                                                                         ttvla::dds::profile::kAction);
+  ASSERT_TRUE(commands.wait_for_matched(1, 30s));
+  ASSERT_TRUE(actions.wait_for_matched(1, 30s));
+  ASSERT_TRUE(foreign.wait_for_matched(30s));
+  const uint32_t horizon = 4;
+  ASSERT_TRUE(commands.write(start_command(31, "training", 2, horizon)));
+  msg::SimState s;
+  for (uint32_t t = 0; t < horizon; ++t) {
+    do {
+      ASSERT_TRUE(states.take(s, 20s)) << "no sim state for step " << t;
+    } while (s.step() != t);
+    // First what a broken policy would send: NaN, an old schema, another episode's answer.
+    auto nan_action = ttvla::dds::make_sample<msg::Action>();
+    nan_action.episode_id(31);
+    nan_action.step(t);
+    nan_action.action()[0] = std::numeric_limits<float>::quiet_NaN();
+    ASSERT_TRUE(foreign.write(nan_action));
+    auto old_schema = nan_action;
+    old_schema.action()[0] = 0.0f;
+    old_schema.schema_version(0);
+    ASSERT_TRUE(foreign.write(old_schema));
+    auto other_episode = ttvla::dds::make_sample<msg::Action>();
+    other_episode.episode_id(999);
+    other_episode.step(t);
+    ASSERT_TRUE(actions.write(other_episode));
+    // Then the real answer.
+    auto good = ttvla::dds::make_sample<msg::Action>();
+    good.episode_id(31);
+    good.step(t);
+    good.action()[6] = 1.0f;
+    ASSERT_TRUE(actions.write(good));
+  }
+  msg::EpisodeStatus status;
+  ASSERT_TRUE(final_status(statuses, 31, &status, 30s));
+  EXPECT_EQ(status.state(), msg::FINISHED) << status.reason().to_string();
+  EXPECT_EQ(status.step(), horizon);
 }
