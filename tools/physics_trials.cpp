@@ -2,13 +2,18 @@
 // alone (no renderer, no DDS). Prints the success rate per object family (or catalog object) and
 // condition, and the physics speed in substeps per second.
 //
-//   ttvla-physics-trials [--episodes N] [--seed S] [--conditions base,robot_pose,teleport,multi,ring]
-//                        [--catalog PATH] [--horizon STEPS] [--verbose]
+//   ttvla-physics-trials [--episodes N] [--seed S] [--conditions base,robot_pose,teleport,mobj,multi,ring]
+//                        [--catalog PATH] [--horizon STEPS] [--verbose] [--only IDS] [--trace EPISODE]
 //
-// Layouts follow DESIGN.md section 4 and the task suite's rules: a 6 x 6 grid at 3 cm pitch (8 x 8
-// over +-10.5 cm with two objects or receptacles; its border ring for `ring`), objects >= 7 cm
-// apart and clear of receptacle rims, yaws {0, 45, 90, 135} deg; Obj. Rep. teleports at step 5. Success is PhysicsWorld::object_placed_on at the final
-// step (the cell's test).
+// Conditions (the task suite's execution and semantics tasks, physics side): base (training
+// layout), robot_pose (joint offsets), teleport (Obj. Rep.), mobj (a second object), multi (a
+// second object and a second receptacle on the 8 x 8 grid), ring (Obj. Pos.: border ring, unseen
+// yaws).
+//
+// Layouts follow DESIGN.md section 4 and the task suite's rules (sim/tasks.yaml): a 6 x 6 grid at
+// 3 cm pitch (8 x 8 over +-10.5 cm with two receptacles or the ring), objects >= 7 cm apart and
+// clear of receptacle rims, yaws {0, 45, 90, 135} deg; Obj. Rep. teleports at step 5. Success is
+// PhysicsWorld::object_placed_on at the final step (the cell's test).
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -37,7 +42,7 @@ constexpr int kTeleportStep = 5;
 struct Options {
   int episodes = 50;
   uint64_t seed = 1;
-  std::vector<std::string> conditions = {"base", "robot_pose", "teleport", "multi", "ring"};
+  std::vector<std::string> conditions = {"base", "robot_pose", "teleport", "mobj", "multi", "ring"};
   std::string catalog;
   int horizon = kDefaultHorizonSteps;
   bool verbose = false;
@@ -71,7 +76,8 @@ Options parse(int argc, char** argv) {
     else if (a == "--only") o.only = split(value());
     else if (a == "--help" || a == "-h") {
       std::printf("usage: ttvla-physics-trials [--episodes N] [--seed S] [--conditions base,robot_pose,"
-                  "teleport,multi,ring] [--catalog PATH] [--horizon STEPS] [--verbose]\n");
+                  "teleport,mobj,multi,ring] [--catalog PATH] [--horizon STEPS] [--verbose] [--only IDS] "
+                  "[--trace EPISODE]\n");
       std::exit(0);
     } else throw std::runtime_error("unknown option " + a);
   }
@@ -179,6 +185,8 @@ struct Placed {
 };
 
 double random_yaw(Rng& rng) { return rng.below(4) * M_PI / 4; }
+// Obj. Pos. uses the yaws between those: 22.5, 67.5, 112.5, 157.5 deg.
+double random_unseen_yaw(Rng& rng) { return M_PI / 8 + rng.below(4) * M_PI / 4; }
 
 // --- episodes ----------------------------------------------------------------------------------
 
@@ -234,7 +242,7 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
   if (e.second_receptacle) recs.push_back(&e.receptacle2);
   std::vector<const ObjectSpec*> objs = {&e.object};
   if (e.second_object) objs.push_back(&e.object2);
-  const bool wide = e.second_object || e.second_receptacle || e.ring;
+  const bool wide = e.second_receptacle || e.ring;
   const std::vector<Point> grid = grid_points(wide ? 0.105 : 0.075, wide ? 8 : 6, false);
   const std::vector<Point> object_grid = e.ring ? grid_points(0.105, 8, true) : grid;
   std::vector<Placed> rec_at, obj_at;
@@ -251,7 +259,8 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
       rec_at.push_back(a);
     }
     for (size_t o = 0; o < objs.size() && ok; ++o) {
-      Placed a{object_grid[rng.below(static_cast<uint32_t>(object_grid.size()))], random_yaw(rng)};
+      Placed a{object_grid[rng.below(static_cast<uint32_t>(object_grid.size()))],
+               e.ring ? random_unseen_yaw(rng) : random_yaw(rng)};
       const Eigen::Vector3d h = objs[o]->shape.half_extents_m();
       for (size_t k = 0; k < rec_at.size() && ok; ++k)
         ok = distance_to_footprint(rec_at[k].xy, a.xy, a.yaw, h) >= footprint_radius(recs[k]->shape) + kStartClearanceM;
@@ -397,7 +406,8 @@ int main(int argc, char** argv) {
           e.robot_pose = cond == "robot_pose";
           e.teleport = cond == "teleport";
           e.ring = cond == "ring";
-          e.second_object = e.second_receptacle = cond == "multi";
+          e.second_object = cond == "multi" || cond == "mobj";
+          e.second_receptacle = cond == "multi";
           if (!opt.only.empty() && std::find(opt.only.begin(), opt.only.end(), names[n]) == opt.only.end()) continue;
           if (opt.trace_episode >= 0 && ep != opt.trace_episode) continue;
           const Outcome out = run_episode(world, e, erng, opt.horizon, &physics_s, &physics_cpu_s, opt.trace_episode >= 0);
