@@ -1097,7 +1097,7 @@ Asset hamburger(Rng& rng) {
   return a;
 }
 
-Asset golf_ball(Rng& rng) {
+Asset golf_ball(Rng&) {  // no random draws: a regular dimple pattern
   Asset a = object_asset("golf_ball", "golf ball", true, sphere(0.0215), 0.046);
   Atlas atlas;
   const cv::Rect skin = atlas.cell(0, 0, 1, 1);
@@ -1114,7 +1114,6 @@ Asset golf_ball(Rng& rng) {
     }
   }
   cv::putText(atlas.image, "TTV 1", {98, 134}, cv::FONT_HERSHEY_SIMPLEX, 0.5, rgb(0.1, 0.1, 0.12), 1, cv::LINE_AA);
-  (void)rng;
   a.mesh.append(ellipsoid(V3::Constant(0.0215), 24, atlas.uv(skin, 0.0)).translate(V3(0, 0, 0.0215)));
   a.color = V3(0.95, 0.95, 0.94);
   a.texture = atlas.image;
@@ -1670,7 +1669,6 @@ Asset frying_pan(Rng& rng) {
   fill_noisy(img, cv::Rect(0, 192, 128, 64), rgb(0.55, 0.56, 0.58), 0.04, 8, rng);  // outside
   fill_noisy(img, cv::Rect(128, 192, 128, 64), rgb(0.08, 0.06, 0.05), 0.1, 8, rng);  // handle
   const UvRect inside = atlas.uv(cv::Rect(0, 0, 256, 192), 0.0);
-  const double R = 0.07;
   std::vector<V2> outer = {{0.0, 0.0}, {0.055, 0.0}, {0.062, 0.002}, {0.072, 0.024}, {0.074, 0.026}};
   std::vector<V2> inner = {{0.074, 0.026}, {0.071, 0.026}, {0.061, 0.0095}, {0.056, 0.007}, {0.0, 0.007}};
   a.mesh.append(lathe(outer, 48, atlas.uv(cv::Rect(0, 192, 128, 64))));
@@ -1688,12 +1686,11 @@ Asset frying_pan(Rng& rng) {
     const double end = (1 - v) / 0.12;
     return end < 1 ? 0.0055 * std::sqrt(std::max(0.0, 1 - (1 - end) * (1 - end))) : 0.0055;
   }, atlas.uv(cv::Rect(128, 192, 128, 64)), [](double ang) { return 1.0 - 0.35 * std::pow(std::sin(ang), 2); }));
-  (void)R;
   a.texture = img;
   return a;
 }
 
-Asset mouse_pad(Rng& rng) {
+Asset mouse_pad(Rng&) {  // no random draws: a printed graphic
   Asset a = receptacle("mouse_pad", "mouse pad", false, box_shape(0.18, 0.15, 0.004), V3(0.15, 0.2, 0.45));
   FlatAtlas fa;
   cv::Mat& img = fa.atlas.image;
@@ -1711,7 +1708,6 @@ Asset mouse_pad(Rng& rng) {
     cv::fillPoly(img, std::vector<std::vector<cv::Point>>{wave}, rgb(0.1 + 0.04 * k, 0.3 + 0.05 * k, 0.6 - 0.05 * k), cv::LINE_AA);
   }
   cv::rectangle(img, {6, 6}, {505, 441}, rgb(0.1, 0.1, 0.12), 4);  // stitched edge
-  (void)rng;
   fill(img, fa.side, rgb(0.1, 0.1, 0.12));
   a.mesh.append(prism(rounded_rect(0.18, 0.15, 0.015, 6), 0.0, 0.0035, fa.top_uv(), fa.side_uv()));
   a.texture = img;
