@@ -294,6 +294,9 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
   if (!placed) throw std::runtime_error("no layout found");
   for (size_t r = 0; r < recs.size(); ++r) world.add_receptacle(*recs[r], rec_at[r].xy.x(), rec_at[r].xy.y(), rec_at[r].yaw);
   for (size_t o = 0; o < objs.size(); ++o) world.add_object(*objs[o], obj_at[o].xy.x(), obj_at[o].xy.y(), obj_at[o].yaw);
+  if (trace)
+    for (size_t o = 0; o < obj_at.size(); ++o)
+      std::printf("object %zu placed at (%.3f %.3f) yaw %.2f\n", o, obj_at[o].xy.x(), obj_at[o].xy.y(), obj_at[o].yaw);
   world.settle(50);
   if (trace) {
     for (int r = 0; r < world.receptacle_count(); ++r)

@@ -599,7 +599,8 @@ PhysicsWorld::PhysicsWorld(const PhysicsParams& params, std::size_t caller_eigen
   dWorldSetGravity(m.world, 0, 0, params.gravity_mps2);
   dWorldSetERP(m.world, 0.2);
   dWorldSetCFM(m.world, 1e-9);
-  dWorldSetContactMaxCorrectingVel(m.world, 0.5);
+  // Penetrations (an asset spawned overlapping another, a teleport) resolve gently, not by ejection.
+  dWorldSetContactMaxCorrectingVel(m.world, 0.1);
   dWorldSetContactSurfaceLayer(m.world, 0.0002);
   dWorldSetAutoDisableFlag(m.world, 0);
   m.space = dSimpleSpaceCreate(nullptr);  // deterministic pair order; ~20 geoms
