@@ -443,7 +443,7 @@ struct PhysicsWorld::Impl {
     const GeomInfo* a = static_cast<const GeomInfo*>(dGeomGetData(g1));
     const GeomInfo* b = static_cast<const GeomInfo*>(dGeomGetData(g2));
     assert(a != nullptr && b != nullptr);
-    // Order pairs as object-first, else finger-first (finger vs table or receptacle).
+    // Order pairs as object-first, else finger-first (finger vs table).
     if ((b->role == Role::Object && a->role != Role::Object) || (b->role == Role::Finger && a->role != Role::Object)) {
       std::swap(g1, g2);
       std::swap(a, b);
