@@ -4,6 +4,7 @@
 //
 //   ttvla-physics-trials [--episodes N] [--seed S] [--conditions base,robot_pose,teleport,mobj,multi,ring]
 //                        [--catalog PATH] [--horizon STEPS] [--verbose] [--only IDS] [--trace EPISODE]
+//                        [--no-obstacles]
 //
 // Conditions (the task suite's execution and semantics tasks, physics side): base (training
 // layout), robot_pose (joint offsets), teleport (Obj. Rep.), mobj (a second object), multi (a
@@ -48,6 +49,7 @@ struct Options {
   bool verbose = false;
   int trace_episode = -1;  // print every step of this episode index (with --families / one condition)
   std::vector<std::string> only;  // restrict to these object families / catalog ids
+  bool obstacles = true;          // tell the expert about the other objects and receptacles
 };
 
 std::vector<std::string> split(const std::string& s) {
@@ -74,10 +76,11 @@ Options parse(int argc, char** argv) {
     else if (a == "--verbose") o.verbose = true;
     else if (a == "--trace") o.trace_episode = std::stoi(value());
     else if (a == "--only") o.only = split(value());
+    else if (a == "--no-obstacles") o.obstacles = false;
     else if (a == "--help" || a == "-h") {
       std::printf("usage: ttvla-physics-trials [--episodes N] [--seed S] [--conditions base,robot_pose,"
                   "teleport,mobj,multi,ring] [--catalog PATH] [--horizon STEPS] [--verbose] [--only IDS] "
-                  "[--trace EPISODE]\n");
+                  "[--trace EPISODE] [--no-obstacles]\n");
       std::exit(0);
     } else throw std::runtime_error("unknown option " + a);
   }
@@ -206,7 +209,7 @@ struct Outcome {
   std::string detail;
 };
 
-ExpertInput expert_input(const PhysicsWorld& w) {
+ExpertInput expert_input(const PhysicsWorld& w, bool obstacles) {
   ExpertInput in;
   in.ee_pose = w.ee_pose();
   in.ee_target = w.ee_target();
@@ -216,6 +219,7 @@ ExpertInput expert_input(const PhysicsWorld& w) {
   in.object_shape = w.object_spec(0).shape;
   in.receptacle_pose = w.receptacle_pose(0);
   in.receptacle_shape = w.receptacle_spec(0).shape;
+  if (!obstacles) return in;
   for (int o = 1; o < w.object_count(); ++o) in.obstacles.push_back({w.object_pose(o), w.object_spec(o).shape});
   for (int r = 1; r < w.receptacle_count(); ++r) in.obstacles.push_back({w.receptacle_pose(r), w.receptacle_spec(r).shape});
   return in;
@@ -229,7 +233,7 @@ double thread_cpu_s() {
 }
 
 Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon, double* physics_s, double* physics_cpu_s,
-                    bool trace) {
+                    bool trace, bool obstacles) {
   std::array<double, kJointCount> offsets{};
   if (e.robot_pose) {
     const double arm[] = {-0.15, -0.08, 0.0, 0.08, 0.15};
@@ -316,7 +320,7 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
   Outcome out;
   for (int step = 0; step < horizon; ++step) {
     if (e.teleport && step == kTeleportStep) world.teleport_object(0, teleport_to.xy.x(), teleport_to.xy.y(), teleport_to.yaw);
-    const Action a = expert.act(expert_input(world));
+    const Action a = expert.act(expert_input(world, obstacles));
     if (trace) {
       const Eigen::Vector3d o = world.object_pose(0).translation();
       const Eigen::Vector3d p = world.ee_pose().translation();
@@ -413,7 +417,7 @@ int main(int argc, char** argv) {
           e.second_receptacle = cond == "multi";
           if (!opt.only.empty() && std::find(opt.only.begin(), opt.only.end(), names[n]) == opt.only.end()) continue;
           if (opt.trace_episode >= 0 && ep != opt.trace_episode) continue;
-          const Outcome out = run_episode(world, e, erng, opt.horizon, &physics_s, &physics_cpu_s, opt.trace_episode >= 0);
+          const Outcome out = run_episode(world, e, erng, opt.horizon, &physics_s, &physics_cpu_s, opt.trace_episode >= 0, opt.obstacles);
           Tally& t = table[names[n]][cond];
           ++t.n;
           t.ok += out.success;
