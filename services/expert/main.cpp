@@ -59,6 +59,12 @@ int main(int argc, char** argv) {
         if (!object || !receptacle) throw std::runtime_error("no target object or receptacle in the sim state");
         in.object_shape = catalog.object(object->id().to_string()).shape;
         in.receptacle_shape = catalog.receptacle(receptacle->id().to_string()).shape;
+        in.obstacles.clear();
+        for (const auto& b : s.objects())
+          if (!b.is_target()) in.obstacles.push_back({dds::from_msg(b.pose()), catalog.object(b.id().to_string()).shape});
+        for (const auto& b : s.receptacles())
+          if (!b.is_target())
+            in.obstacles.push_back({dds::from_msg(b.pose()), catalog.receptacle(b.id().to_string()).shape});
       } catch (const std::exception& e) {
         if (refused++ < 5) spdlog::warn("episode {} step {}: cannot act: {}", s.episode_id(), s.step(), e.what());
         continue;

@@ -17,8 +17,6 @@ double ms_since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
 }
 
-constexpr double kSuccessXyMargin_m = 0.01;
-constexpr double kSuccessMaxHeight_m = 0.05;
 // Table slab drawn under the work area (the physics table is the plane z = 0).
 const Eigen::Vector3d kTableSize_m(1.1, 1.0, 0.04);
 // A crop of the overlay texture covers at least this fraction of each side.
@@ -72,7 +70,8 @@ Env::Env(const Catalog& catalog, const TaskSuite& suite, const EnvOptions& optio
   CollisionShape table_shape;
   table_shape.kind = CollisionShape::Kind::Box;
   table_shape.box_size_m = kTableSize_m;
-  table_mesh_ = renderer_->add_mesh(make_primitive_mesh(table_shape));
+  // The table texture repeats every 0.4 m instead of stretching over the whole slab.
+  table_mesh_ = renderer_->add_mesh(make_primitive_mesh(table_shape, 24, 0.4));
   for (const auto& link : physics_->robot_visuals())
     link_meshes_.push_back(renderer_->add_mesh(make_primitive_mesh(link.shape)));
   for (const auto& o : catalog_.overlay_textures) {
@@ -143,6 +142,7 @@ void Env::render_frame() {
   table.texture = table_textures_[table_catalog_index_];
   table.world_from_mesh = Eigen::Translation3d(0.0, 0.0, -kTableSize_m.z() / 2) * Eigen::Isometry3d::Identity();
   table.segment_id = kSegmentTable;
+  table.casts_shadow = false;  // nothing is below it
   drawables_.push_back(table);
   for (int r = 0; r < physics_->receptacle_count(); ++r) {
     const int i = receptacle_catalog_index_[r];
@@ -218,24 +218,7 @@ const uint8_t* Env::overlay_rgb() const {
   return overlay_sources_[overlay_index_]->resized_rgb.ptr<uint8_t>(0);
 }
 
-SuccessCheck Env::check_success() const {
-  SuccessCheck check;
-  const Eigen::Isometry3d object = physics_->object_pose(0);
-  const Eigen::Isometry3d receptacle = physics_->receptacle_pose(0);
-  const Eigen::Vector3d rec_half = physics_->receptacle_spec(0).shape.half_extents_m();
-  const double top_z = receptacle.translation().z() + rec_half.z();
-  check.xy_distance_m = (object.translation() - receptacle.translation()).head<2>().norm();
-  check.xy_limit_m = std::max(rec_half.x(), rec_half.y()) + kSuccessXyMargin_m;
-  check.height_above_top_m = object.translation().z() - top_z;
-  check.in_contact = physics_->object_touches_receptacle(0, 0);
-  check.released = !physics_->object_touches_gripper(0);
-  if (check.xy_distance_m > check.xy_limit_m) check.reason = "object not over the receptacle";
-  else if (check.height_above_top_m > kSuccessMaxHeight_m) check.reason = "object too high above the receptacle";
-  else if (!check.in_contact) check.reason = "object not touching the receptacle";
-  else if (!check.released) check.reason = "object still held";
-  check.success = check.reason.empty();
-  return check;
-}
+SuccessCheck Env::check_success() const { return physics_->check_placement(0, 0); }
 
 ExpertInput Env::expert_input() const {
   ExpertInput in;
@@ -247,6 +230,10 @@ ExpertInput Env::expert_input() const {
   in.object_shape = physics_->object_spec(0).shape;
   in.receptacle_pose = physics_->receptacle_pose(0);
   in.receptacle_shape = physics_->receptacle_spec(0).shape;
+  for (int o = 1; o < physics_->object_count(); ++o)
+    in.obstacles.push_back({physics_->object_pose(o), physics_->object_spec(o).shape});
+  for (int r = 1; r < physics_->receptacle_count(); ++r)
+    in.obstacles.push_back({physics_->receptacle_pose(r), physics_->receptacle_spec(r).shape});
   return in;
 }
 

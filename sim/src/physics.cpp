@@ -847,15 +847,25 @@ double PhysicsWorld::receptacle_top_z_m(int receptacle) const {
   return r.pose.translation().z() + shape_support_world_m(r.spec.shape, r.pose, Eigen::Vector3d::UnitZ());
 }
 
-bool PhysicsWorld::object_placed_on(int object, int receptacle) const {
-  const Eigen::Vector3d o = object_pose(object).translation();
+SuccessCheck PhysicsWorld::check_placement(int object, int receptacle) const {
+  SuccessCheck check;
+  const Eigen::Isometry3d o = object_pose(object);
   const Eigen::Isometry3d r = receptacle_pose(receptacle);
-  const Eigen::Vector3d half = receptacle_spec(receptacle).shape.half_extents_m();
-  const double xy_limit = std::max(half.x(), half.y()) + kSuccessXyMarginM;
-  return (o - r.translation()).head<2>().norm() <= xy_limit &&
-         o.z() - receptacle_top_z_m(receptacle) <= kSuccessMaxHeightM &&
-         object_touches_receptacle(object, receptacle) && !gripper_close_commanded() &&
-         !object_touches_gripper(object);
+  const Eigen::Vector3d rec_half = receptacle_spec(receptacle).shape.half_extents_m();
+  const Eigen::Vector3d obj_half = object_spec(object).shape.half_extents_m();
+  // Half-height of the object's world bounding box: its lowest point is this far below its centre.
+  const double obj_half_height = o.linear().row(2).cwiseAbs().dot(obj_half);
+  check.xy_distance_m = (o.translation() - r.translation()).head<2>().norm();
+  check.xy_limit_m = std::max(rec_half.x(), rec_half.y()) + kSuccessXyMarginM;
+  check.height_above_top_m = o.translation().z() - obj_half_height - receptacle_top_z_m(receptacle);
+  check.in_contact = object_touches_receptacle(object, receptacle);
+  check.released = !gripper_close_commanded() && !object_touches_gripper(object);
+  if (check.xy_distance_m > check.xy_limit_m) check.reason = "object not over the receptacle";
+  else if (check.height_above_top_m > kSuccessMaxHeightM) check.reason = "object too high above the receptacle";
+  else if (!check.in_contact) check.reason = "object not touching the receptacle";
+  else if (!check.released) check.reason = "object still held";
+  check.success = check.reason.empty();
+  return check;
 }
 
 long long PhysicsWorld::substeps_run() const { return impl_->substeps; }

@@ -22,7 +22,7 @@ constexpr double kRepositionHalfY_m = 0.16;
 // Clearance between an object's footprint and a receptacle's rim at the start.
 constexpr double kStartClearance_m = 0.015;
 constexpr double kMinObjectSeparation_m = 0.07;
-constexpr int kLayoutAttempts = 4000;
+constexpr int kLayoutAttempts = 40000;
 
 struct TaskFileError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -114,10 +114,13 @@ void validate(const std::string& file, const TaskSpec& t) {
   if (t.reposition_step == 0 || t.reposition_step < -1) fail(file, where, "reposition_step must be -1 or >= 1");
 }
 
-// Radius of the smallest circle about the asset's centre that holds its footprint.
+// Radius of the smallest circle about the asset's centre that holds its footprint (a box's
+// corners reach hypot(hx, hy); discs and spheres are round).
 double footprint_radius(const CollisionShape& s) {
   const Eigen::Vector3d h = s.half_extents_m();
-  return std::max(h.x(), h.y());
+  const bool round = s.kind == CollisionShape::Kind::Sphere ||
+                     (s.kind == CollisionShape::Kind::Cylinder && s.axis == 'z');
+  return round ? std::max(h.x(), h.y()) : std::hypot(h.x(), h.y());
 }
 
 // Distance from point p to an object's footprint rectangle (half extents h, yaw) centred at c.

@@ -34,17 +34,6 @@ struct EnvOptions {
   int horizon_steps = kDefaultHorizonSteps;
 };
 
-// The success test at the final step, with the measured quantities for reports and tests.
-struct SuccessCheck {
-  bool success = false;
-  double xy_distance_m = 0;      // object centre to receptacle centre
-  double xy_limit_m = 0;         // receptacle's largest half-extent + 1 cm
-  double height_above_top_m = 0; // object centre above the receptacle's top surface
-  bool in_contact = false;       // object touches the receptacle
-  bool released = false;         // object does not touch the gripper
-  std::string reason;            // why it failed ("" on success)
-};
-
 class Env {
  public:
   Env(const Catalog& catalog, const TaskSuite& suite, const EnvOptions& options = {});

@@ -11,6 +11,7 @@
 #include <array>
 #include <cstddef>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "ttvla/sim/catalog.h"
@@ -41,6 +42,20 @@ struct LinkVisual {
   CollisionShape shape;
   Eigen::Isometry3d world_from_link = Eigen::Isometry3d::Identity();
   Eigen::Vector3f color_rgb = Eigen::Vector3f(0.15f, 0.15f, 0.17f);
+};
+
+// The success test of the cell: the object's centre within the receptacle's largest horizontal
+// half-extent + 1 cm of its centre (xy), the object's lowest point at most 5 cm above the
+// receptacle's top surface, touching it, and released (gripper commanded open and not touching
+// the object). Measured from the lowest point, so tall objects standing on it pass.
+struct SuccessCheck {
+  bool success = false;
+  double xy_distance_m = 0;       // object centre to receptacle centre
+  double xy_limit_m = 0;          // receptacle's largest half-extent + 1 cm
+  double height_above_top_m = 0;  // object's lowest point above the receptacle's top surface
+  bool in_contact = false;        // object touches the receptacle
+  bool released = false;          // gripper open and not touching the object
+  std::string reason;             // why it failed ("" on success)
 };
 
 class PhysicsWorld {
@@ -100,10 +115,9 @@ class PhysicsWorld {
   bool object_grasped(int object) const;
   // Smaller of the two fingers' normal contact forces on the object in the last substep.
   double object_grip_force_n(int object) const;
-  // The cell's success test: object centre within the receptacle's largest horizontal
-  // half-extent + 1 cm in xy, at most 5 cm above its top, touching it, released (gripper open
-  // and not touching the object).
-  bool object_placed_on(int object, int receptacle) const;
+  // The cell's success test (DESIGN section 4), with the measured quantities.
+  SuccessCheck check_placement(int object, int receptacle) const;
+  bool object_placed_on(int object, int receptacle) const { return check_placement(object, receptacle).success; }
   // Top surface height of a receptacle (its placing surface).
   double receptacle_top_z_m(int receptacle) const;
 
