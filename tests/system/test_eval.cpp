@@ -1,4 +1,4 @@
-// `ttvla eval` end to end: the command starts ttvla-sim and ttvla-expert as child processes, runs
+// `ttvla eval` and `ttvla collect` end to end. eval starts ttvla-sim and ttvla-expert as child processes, runs
 // a suite through DDS and writes results.json in the documented shape.
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -7,6 +7,8 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+
+#include "ttvla/sim/dataset.h"
 
 TEST(Eval, ExpertRunsASuiteThroughDdsAndWritesResults) {
   const std::string out = ::testing::TempDir() + "ttvla-eval-" + std::to_string(getpid());
@@ -41,4 +43,30 @@ TEST(Eval, UnknownSuiteIsAClearError) {
   std::ifstream in(log);
   const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   EXPECT_NE(text.find("unknown suite 'visoin'"), std::string::npos) << text;
+}
+
+TEST(Collect, WritesADatasetThatReadsBack) {
+  const std::string out = ::testing::TempDir() + "ttvla-collect-" + std::to_string(getpid());
+  std::filesystem::remove_all(out);
+  const std::string cmd = std::string(TTVLA_BINARY_DIR) + "/bin/ttvla collect --suite training --episodes 2 --seed 3 --frame-size 64x48 --action-noise 0.005 --out " + out + " > " + out + ".log 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << "see " << out << ".log";
+  uint32_t w = 0, h = 0;
+  const auto infos = ttvla::sim::read_demo_manifest(out, &w, &h);
+  EXPECT_EQ(w, 64u);
+  EXPECT_EQ(h, 48u);
+  ASSERT_EQ(infos.size(), 2u);
+  EXPECT_EQ(infos[1].seed, 4u);
+  const auto ep = ttvla::sim::read_demo_episode(out + "/" + infos[0].file);
+  ASSERT_EQ(ep.steps.size(), 160u);
+  EXPECT_EQ(ep.instruction, infos[0].instruction);
+  EXPECT_EQ(ep.steps[0].rgb.size(), 64u * 48u * 3u);
+  // The expert label and the executed (noisy) action differ in translation, not in the gripper.
+  int differ = 0;
+  for (const auto& s : ep.steps) {
+    differ += s.action[0] != s.expert_action[0];
+    EXPECT_EQ(s.action[6], s.expert_action[6]);
+  }
+  EXPECT_GT(differ, 100);
+  // Stages only move forward in a successful demonstration, and it ends placed.
+  if (infos[0].success) EXPECT_EQ(ep.steps.back().stage, 3);
 }
