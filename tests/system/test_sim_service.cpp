@@ -215,3 +215,38 @@ TEST_F(SimServiceTest, InvalidActionsAreRejectedAndTheEpisodeGoesOn) {
   EXPECT_EQ(status.state(), msg::FINISHED) << status.reason().to_string();
   EXPECT_EQ(status.step(), horizon);
 }
+
+TEST_F(SimServiceTest, RealtimeModeStepsAtTheControlRateAndFinishes) {
+  Service sim("ttvla-sim");
+  Service expert("ttvla-expert");
+  ttvla::dds::Participant participant({.name = "test"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ttvla::dds::Reader<msg::Observation> observations(participant);
+  ASSERT_TRUE(commands.wait_for_matched(1, 30s));
+  ASSERT_TRUE(observations.wait_for_matched(1, 30s));
+  const uint32_t horizon = 10;
+  auto c = start_command(41, "training", 3, horizon);
+  c.mode(msg::REALTIME);
+  const auto start = std::chrono::steady_clock::now();
+  ASSERT_TRUE(commands.write(c));
+  // Count frames while the episode runs (the reader keeps only the last few).
+  int frames = 0;
+  msg::Observation o;
+  msg::EpisodeStatus s;
+  bool done = false;
+  while (!done && std::chrono::steady_clock::now() - start < 60s) {
+    while (observations.try_take(o)) ++frames;
+    if (statuses.take(s, 20ms) && s.episode_id() == 41 && (s.state() == msg::FINISHED || s.state() == msg::FAILED))
+      done = true;
+  }
+  ASSERT_TRUE(done);
+  const double wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_EQ(s.state(), msg::FINISHED) << s.reason().to_string();
+  EXPECT_EQ(s.step(), horizon);
+  // The sim does not run ahead of the 5 Hz control clock (a lower bound only: the machine may be slow).
+  EXPECT_GE(wall_s, horizon * 0.2 - 0.05);
+  std::this_thread::sleep_for(200ms);
+  while (observations.try_take(o)) ++frames;
+  EXPECT_EQ(frames, static_cast<int>(horizon) + 1);
+}
