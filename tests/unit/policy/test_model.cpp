@@ -1,0 +1,364 @@
+// CompactVla: the log-likelihood gradient with respect to every LoRA parameter (finite
+// differences per entry and along random directions), B = 0 is the base model, merged equals
+// unmerged, weights and adapters round-trip through safetensors with validation, and forward
+// does not allocate in the steady state.
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+
+#include "fd_check.h"
+#include "ttvla/policy/model.h"
+
+// Counting malloc for the steady-state test (glibc exports __libc_malloc; free stays glibc's).
+extern "C" void* __libc_malloc(size_t size);
+namespace {
+std::atomic<bool> g_count_mallocs{false};
+std::atomic<long> g_mallocs{0};
+}  // namespace
+extern "C" void* malloc(size_t size) noexcept {
+  if (g_count_mallocs.load(std::memory_order_relaxed)) g_mallocs.fetch_add(1, std::memory_order_relaxed);
+  return __libc_malloc(size);
+}
+
+namespace ttvla::policy {
+namespace {
+
+using test::fill_normal;
+
+CompactVlaConfig small_config() {
+  CompactVlaConfig c;
+  c.image_w = 16;
+  c.image_h = 12;
+  c.channels = {4, 5, 6, 6};
+  c.embed_dim = 8;
+  c.hidden = 16;
+  c.tokenizer.buckets = 97;
+  return c;
+}
+
+struct Batch {
+  std::vector<std::vector<uint8_t>> frames;
+  std::vector<std::array<float, 8>> proprio;
+  std::vector<std::vector<int32_t>> tokens;
+  std::vector<VlaInput> inputs;
+};
+
+Batch make_batch(const CompactVla& model, int n, int width, int height, Rng& rng) {
+  static const char* kTexts[] = {"put the red cube on the plate", "pick up the banana", "place the mug in the box"};
+  Batch b;
+  b.frames.resize(n);
+  b.proprio.resize(n);
+  b.tokens.resize(n);
+  for (int i = 0; i < n; ++i) {
+    b.frames[i].resize(static_cast<size_t>(width) * height * 3);
+    for (auto& v : b.frames[i]) v = static_cast<uint8_t>(rng.below(256));
+    for (auto& p : b.proprio[i]) p = static_cast<float>(rng.normal());
+    b.tokens[i] = model.tokenizer.encode(kTexts[i % 3]);
+  }
+  for (int i = 0; i < n; ++i) b.inputs.push_back({b.frames[i].data(), width, height, b.proprio[i].data(), &b.tokens[i]});
+  return b;
+}
+
+TokenMatrix random_tokens(int n, Rng& rng) {
+  TokenMatrix t(n, ActionTokenizer::kDims);
+  for (Eigen::Index i = 0; i < t.size(); ++i) t.data()[i] = static_cast<int32_t>(rng.below(ActionTokenizer::kBins));
+  return t;
+}
+
+// A model with an adapter on every layer and B drawn as if trained (so that dA != 0), and
+// non-zero FiLM base weights (so that the conditioning path matters).
+CompactVla make_model(Rng& rng, const std::vector<std::string>& targets = CompactVla::layer_names()) {
+  CompactVla model(small_config());
+  model.init_base(rng);
+  for (auto& f : model.film) fill_normal(f.linear.W, rng, 0.2);
+  model.attach_lora({targets, LoraConfig{3, 6.0f}}, rng);
+  for (const std::string& name : targets) fill_normal(model.layer(name)->B, rng, 0.2);
+  return model;
+}
+
+TEST(CompactVla, LogProbGradientMatchesFiniteDifference) {
+  Rng rng(21);
+  CompactVla model = make_model(rng);
+  Batch batch = make_batch(model, 3, 32, 24, rng);
+  const TokenMatrix tokens = random_tokens(3, rng);
+  Vector weight(3);
+  weight << 1.3f, -0.6f, 0.8f;  // PPO-style signed per-sample weights
+  VlaWorkspace ws;
+  auto loss = [&] {
+    model.forward(batch.inputs, ws);
+    return test::weighted_log_prob(ws.log_probs, tokens, weight);
+  };
+  const double total = loss();
+  Vector logp;
+  model.log_prob(ws, tokens, logp);
+  EXPECT_NEAR(weight.dot(logp), total, 1e-4 * std::abs(total));
+  EXPECT_LT(logp.maxCoeff(), 0.0f);
+  CompactVlaGrad grad;
+  model.init_grad(grad);
+  model.backward_log_prob(tokens, weight, ws, grad, /*train_base=*/false);
+  std::vector<ParamRef> params = model.lora_params(grad);
+  ASSERT_EQ(params.size(), 2 * CompactVla::layer_names().size());
+
+  for (const ParamRef& p : params) {
+    // Directional derivative along a random unit direction: robust to float noise, covers every entry.
+    std::vector<float> dir(p.size), saved(p.value, p.value + p.size);
+    double norm = 0.0, analytic = 0.0;
+    for (auto& d : dir) {
+      d = static_cast<float>(rng.normal());
+      norm += d * d;
+    }
+    norm = std::sqrt(norm);
+    for (size_t j = 0; j < p.size; ++j) analytic += p.grad[j] * dir[j] / norm;
+    const double eps = 2e-3;
+    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] + static_cast<float>(eps * dir[j] / norm);
+    const double up = loss();
+    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] - static_cast<float>(eps * dir[j] / norm);
+    const double down = loss();
+    std::copy(saved.begin(), saved.end(), p.value);
+    const double numeric = (up - down) / (2 * eps);
+    EXPECT_NEAR(numeric, analytic, 3e-3 + 2e-2 * std::abs(analytic)) << p.name << " (directional)";
+
+    // The largest entries individually.
+    std::vector<size_t> order(p.size);
+    for (size_t j = 0; j < p.size; ++j) order[j] = j;
+    std::partial_sort(order.begin(), order.begin() + std::min<size_t>(4, p.size), order.end(),
+                      [&](size_t a, size_t b) { return std::abs(p.grad[a]) > std::abs(p.grad[b]); });
+    for (size_t k = 0; k < std::min<size_t>(4, p.size); ++k) {
+      const size_t j = order[k];
+      test::expect_gradient_matches(p.name + " top", p.value + j, p.grad + j, 1, loss, rng, 1, 5e-3f, 3e-2, 2e-3);
+    }
+  }
+}
+
+TEST(CompactVla, BaseGradientMatchesFiniteDifference) {
+  Rng rng(22);
+  CompactVla model = make_model(rng, {});
+  Batch batch = make_batch(model, 2, 16, 12, rng);
+  const TokenMatrix tokens = random_tokens(2, rng);
+  Vector weight = Vector::Ones(2);
+  VlaWorkspace ws;
+  auto loss = [&] {
+    model.forward(batch.inputs, ws);
+    return test::weighted_log_prob(ws.log_probs, tokens, weight);
+  };
+  loss();
+  CompactVlaGrad grad;
+  model.init_grad(grad);
+  model.backward_log_prob(tokens, weight, ws, grad, /*train_base=*/true);
+  for (const ParamRef& p : model.base_params(grad)) {
+    std::vector<float> dir(p.size), saved(p.value, p.value + p.size);
+    double norm = 0.0, analytic = 0.0;
+    for (auto& d : dir) {
+      d = static_cast<float>(rng.normal());
+      norm += d * d;
+    }
+    norm = std::sqrt(norm);
+    for (size_t j = 0; j < p.size; ++j) analytic += p.grad[j] * dir[j] / norm;
+    const double eps = 2e-3;
+    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] + static_cast<float>(eps * dir[j] / norm);
+    const double up = loss();
+    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] - static_cast<float>(eps * dir[j] / norm);
+    const double down = loss();
+    std::copy(saved.begin(), saved.end(), p.value);
+    EXPECT_NEAR((up - down) / (2 * eps), analytic, 3e-3 + 2e-2 * std::abs(analytic)) << p.name;
+  }
+}
+
+TEST(CompactVla, DefaultTargetsStopAtTheFusionLayers) {
+  Rng rng(23);
+  CompactVla model(small_config());
+  model.init_base(rng);
+  model.attach_lora(LoraTargets{}, rng);
+  EXPECT_EQ(model.lora_layers(), (std::vector<std::string>{"fc1", "fc2", "head"}));
+  EXPECT_EQ(model.fc1.A.rows(), 32);
+  Batch batch = make_batch(model, 2, 16, 12, rng);
+  VlaWorkspace ws;
+  model.forward(batch.inputs, ws);
+  CompactVlaGrad grad;
+  model.init_grad(grad);
+  Vector weight = Vector::Ones(2);
+  model.backward_log_prob(random_tokens(2, rng), weight, ws, grad, false);
+  EXPECT_TRUE(grad.head.dA.isZero());  // B = 0: dA = 0, dB != 0
+  EXPECT_FALSE(grad.head.dB.isZero());
+  EXPECT_FALSE(grad.fc1.dB.isZero());
+  EXPECT_TRUE(grad.conv[3].dW.isZero());  // frozen trunk untouched
+  EXPECT_THROW(model.attach_lora({{"fc9"}, {}}, rng), std::invalid_argument);
+}
+
+TEST(CompactVla, FeaturesPathMatchesFullForward) {
+  Rng rng(29);
+  CompactVla model = make_model(rng, {"fc1", "fc2", "head"});
+  EXPECT_TRUE(model.features_frozen());
+  Batch batch = make_batch(model, 3, 32, 24, rng);
+  const TokenMatrix tokens = random_tokens(3, rng);
+  Vector weight(3);
+  weight << 0.5f, -1.0f, 2.0f;
+  VlaWorkspace full, cached;
+  model.forward(batch.inputs, full);
+  const Matrix features = full.fused;  // what a learner keeps per transition
+  ASSERT_EQ(features.cols(), model.fusion_features());
+  model.forward_features(features, cached);
+  EXPECT_EQ(cached.logits, full.logits);
+  CompactVlaGrad g_full, g_cached;
+  model.init_grad(g_full);
+  model.init_grad(g_cached);
+  model.backward_log_prob(tokens, weight, full, g_full, false);
+  model.backward_log_prob(tokens, weight, cached, g_cached, false);
+  EXPECT_EQ(g_full.head.dB, g_cached.head.dB);
+  EXPECT_EQ(g_full.fc1.dA, g_cached.fc1.dA);
+  // Base training needs the trunk's activations.
+  EXPECT_THROW(model.backward_log_prob(tokens, weight, cached, g_cached, true), std::logic_error);
+  Rng r2(1);
+  model.conv[3].linear.attach_lora(LoraConfig{2, 2.0f}, r2);
+  EXPECT_FALSE(model.features_frozen());
+}
+
+TEST(CompactVla, ZeroBEqualsBase) {
+  Rng rng(24);
+  CompactVla model(small_config());
+  model.init_base(rng);
+  Batch batch = make_batch(model, 2, 40, 30, rng);
+  VlaWorkspace ws;
+  model.forward(batch.inputs, ws);
+  const Matrix base = ws.logits;
+  model.attach_lora({CompactVla::layer_names(), LoraConfig{}}, rng);
+  model.forward(batch.inputs, ws);
+  EXPECT_EQ(ws.logits, base);
+}
+
+TEST(CompactVla, MergedEqualsUnmergedAndResetReturnsToBase) {
+  Rng rng(25);
+  CompactVla model = make_model(rng);
+  Batch batch = make_batch(model, 2, 32, 24, rng);
+  VlaWorkspace ws;
+  CompactVla base = model;
+  for (const std::string& name : CompactVla::layer_names()) base.layer(name)->B.setZero();
+  base.forward(batch.inputs, ws);
+  const Matrix base_logits = ws.logits;
+  model.forward(batch.inputs, ws);
+  const Matrix adapted = ws.logits;
+  EXPECT_GT((adapted - base_logits).cwiseAbs().maxCoeff(), 1e-3f);
+  CompactVla merged = model;
+  merged.merge_lora();
+  EXPECT_FALSE(merged.has_lora());
+  merged.forward(batch.inputs, ws);
+  EXPECT_LT((ws.logits - adapted).cwiseAbs().maxCoeff(), 1e-4f * (1.0f + adapted.cwiseAbs().maxCoeff()));
+  model.reset_lora(rng);
+  model.forward(batch.inputs, ws);
+  EXPECT_EQ(ws.logits, base_logits);
+}
+
+TEST(CompactVla, SaveLoadRoundTripWithMetadata) {
+  Rng rng(26);
+  CompactVla model = make_model(rng, {});
+  model.tokenizer.add_known_words("put the red cube on the plate");
+  ActionTokenizer::Action low, high;
+  low.fill(-0.04f);
+  high.fill(0.05f);
+  model.actions = ActionTokenizer(low, high);
+  model.proprio_mean.setConstant(0.3f);
+  model.proprio_std.setConstant(2.0f);
+  const std::string path = (std::filesystem::path(TTVLA_BINARY_DIR) / "test_model_roundtrip.safetensors").string();
+  model.save(path);
+  const CompactVla back = CompactVla::load(path);
+  EXPECT_EQ(back.base_model_id(), model.base_model_id());
+  EXPECT_EQ(back.base_model_id().rfind("fnv1a64:", 0), 0u);
+  EXPECT_EQ(back.config().to_json(), model.config().to_json());
+  EXPECT_EQ(back.actions.high(), model.actions.high());
+  EXPECT_EQ(back.tokenizer.known_words(), model.tokenizer.known_words());
+  Batch batch = make_batch(model, 2, 16, 12, rng);
+  VlaWorkspace a, b;
+  model.forward(batch.inputs, a);
+  back.forward(batch.inputs, b);
+  EXPECT_EQ(a.logits, b.logits);
+
+  const Safetensors st = load_safetensors(path);
+  for (const char* key : {"architecture", "action_normalization", "vocabulary", "base_model_id"})
+    EXPECT_TRUE(st.metadata.count(key)) << key;
+  Safetensors tampered = st;
+  tampered.tensors["fc1.bias"].data[0] += 1.0f;
+  EXPECT_THROW(CompactVla::from_safetensors(tampered, "tampered"), std::invalid_argument);  // hash mismatch
+  Safetensors missing = st;
+  missing.tensors.erase("head.weight");
+  EXPECT_THROW(CompactVla::from_safetensors(missing, "missing"), std::invalid_argument);
+  Safetensors reshaped = st;
+  reshaped.tensors["fc2.bias"].shape = {4, 4};
+  try {
+    CompactVla::from_safetensors(reshaped, "reshaped.safetensors");
+    ADD_FAILURE() << "accepted a reshaped tensor";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("reshaped.safetensors: tensor 'fc2.bias' has shape [4,4]"), std::string::npos)
+        << e.what();
+  }
+  std::filesystem::remove(path);
+}
+
+TEST(CompactVla, AdapterExportImportAndValidation) {
+  Rng rng(27);
+  CompactVla model = make_model(rng, {"fc1", "head", "film2"});
+  const Safetensors adapter = model.export_adapter();
+  EXPECT_EQ(adapter.tensors.size(), 6u);
+  EXPECT_EQ(adapter.metadata.at("base_model_id"), model.base_model_id());
+
+  CompactVla other = make_model(rng, {});
+  // Same base weights, no adapter yet: copy the base in.
+  other = CompactVla::from_safetensors(model.to_safetensors(), "base");
+  other.import_adapter(from_safetensors_bytes(to_safetensors_bytes(adapter)), "delta");
+  EXPECT_EQ(other.lora_layers(), (std::vector<std::string>{"film2", "fc1", "head"}));
+  Batch batch = make_batch(model, 1, 16, 12, rng);
+  VlaWorkspace a, b;
+  model.forward(batch.inputs, a);
+  other.forward(batch.inputs, b);
+  EXPECT_EQ(a.logits, b.logits);
+
+  // Re-import with the same shapes keeps the buffers in place (optimiser ParamRefs stay valid).
+  const float* head_a = other.head.A.data();
+  other.import_adapter(adapter, "delta");
+  EXPECT_EQ(other.head.A.data(), head_a);
+
+  auto expect_rejected = [&](Safetensors bad, const std::string& fragment) {
+    const Matrix before = other.head.B;
+    try {
+      other.import_adapter(bad, "bad_delta");
+      ADD_FAILURE() << "accepted; expected " << fragment;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(fragment), std::string::npos) << e.what();
+    }
+    EXPECT_EQ(other.head.B, before);  // unchanged on error
+  };
+  Safetensors wrong_base = adapter;
+  wrong_base.metadata["base_model_id"] = "fnv1a64:0000000000000000";
+  expect_rejected(wrong_base, "adapter is for base model");
+  Safetensors nan = adapter;
+  nan.tensors["head.lora_B"].data[5] = std::nanf("");
+  expect_rejected(nan, "'head.lora_B' has a non-finite value");
+  Safetensors shape = adapter;
+  shape.tensors["fc1.lora_A"].shape = {4, static_cast<int64_t>(shape.tensors["fc1.lora_A"].data.size() / 4)};
+  expect_rejected(shape, "'fc1.lora_A' has shape");
+  Safetensors extra = adapter;
+  extra.tensors["conv1.lora_A"] = extra.tensors["fc1.lora_A"];
+  expect_rejected(extra, "not listed");
+}
+
+TEST(CompactVla, ForwardDoesNotAllocateInSteadyState) {
+  Rng rng(28);
+  CompactVla model(CompactVlaConfig{});  // the full-size default architecture
+  model.init_base(rng);
+  model.attach_lora(LoraTargets{}, rng);
+  Batch batch = make_batch(model, 1, 640, 480, rng);
+  VlaWorkspace ws;
+  model.forward(batch.inputs, ws);
+  model.forward(batch.inputs, ws);
+  g_mallocs = 0;
+  g_count_mallocs = true;
+  model.forward(batch.inputs, ws);
+  g_count_mallocs = false;
+  EXPECT_EQ(g_mallocs.load(), 0);
+  EXPECT_EQ(ws.logits.rows(), 1);
+  EXPECT_EQ(ws.logits.cols(), 7 * 256);
+}
+
+}  // namespace
+}  // namespace ttvla::policy
