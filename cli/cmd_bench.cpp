@@ -18,6 +18,7 @@
 
 #include "commands.h"
 #include "process.h"
+#include "ttvla/bridge/sim_messages.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/latency.h"
 #include "ttvla/dds/participant.h"
@@ -102,24 +103,18 @@ void run_bench_sim(const BenchOptions& o) {
     if (!observations.wait_for_matched(1, std::chrono::seconds(20)))
       throw std::runtime_error("the subscriber process did not match (log: " + log + ")");
     std::vector<double> render_ms, step_ms, overlay_ms;
-    msg::SimState& state = states.sample();
     for (int e = 0; e < o.episodes; ++e) {
       env.reset(e % 2 ? "dist_recep" : "training", 2000 + e);
       sim::ScriptedExpert expert;
       while (!env.done()) {
         const auto t0 = Clock::now();
         env.step(expert.act(env.expert_input()));
+        const uint64_t stamp_ns = bridge::monotonic_ns();
         msg::Observation& obs = observations.sample();
-        obs.episode_id(1);
-        obs.step(env.step_index());
-        obs.width(env.width());
-        obs.height(env.height());
-        obs.instruction(env.instruction());
-        obs.pixels().assign(env.rgb().begin(), env.rgb().end());
-        obs.proprio() = env.proprio();
+        bridge::fill_observation(env, 1, env.step_index(), stamp_ns, obs);
         if (!observations.write(obs)) throw std::runtime_error("observation write failed");
-        state.episode_id(1);
-        state.step(env.step_index());
+        msg::SimState& state = states.sample();
+        bridge::fill_sim_state(env, 1, env.step_index(), stamp_ns, state);
         if (!states.write(state)) throw std::runtime_error("sim state write failed");
         step_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
         render_ms.push_back(env.last_timing().render_ms);

@@ -9,26 +9,19 @@
 #include <CLI/CLI.hpp>
 
 #include <chrono>
-#include <ctime>
 #include <set>
 #include <thread>
 
+#include "ttvla/bridge/sim_messages.h"
 #include "ttvla/common/log.h"
 #include "ttvla/common/shutdown.h"
 #include "ttvla/dds/endpoint.h"
-#include "ttvla/dds/pose_convert.h"
 #include "ttvla/sim/env.h"
 
 namespace {
 
 using namespace ttvla;
 using Clock = std::chrono::steady_clock;
-
-uint64_t monotonic_ns() {
-  timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return uint64_t(ts.tv_sec) * 1000000000ull + uint64_t(ts.tv_nsec);
-}
 
 struct Options {
   std::string catalog = sim::default_catalog_path();
@@ -79,44 +72,12 @@ class SimService {
   }
 
   void publish_observation(uint64_t episode_id, uint32_t step) {
+    const uint64_t stamp_ns = bridge::monotonic_ns();
     msg::Observation& o = observations_.sample();
-    o.episode_id(episode_id);
-    o.step(step);
-    o.stamp_ns(monotonic_ns());
-    o.instruction(env_.instruction().substr(0, 255));
-    o.width(env_.width());
-    o.height(env_.height());
-    o.pixels().assign(env_.rgb().begin(), env_.rgb().end());
-    o.proprio() = env_.proprio();
+    bridge::fill_observation(env_, episode_id, step, stamp_ns, o);
     if (!observations_.write(o)) spdlog::error("episode {} step {}: observation not published", episode_id, step);
-
-    const sim::PhysicsWorld& physics = env_.physics();
-    msg::SimState& s = state_;
-    s.schema_version(msg::CURRENT_SCHEMA_VERSION);
-    s.episode_id(episode_id);
-    s.step(step);
-    s.stamp_ns(o.stamp_ns());
-    s.ee_pose(dds::to_msg(physics.ee_pose()));
-    s.ee_target_pose(dds::to_msg(physics.ee_target()));
-    s.gripper_opening_m(physics.gripper_opening_m());
-    s.gripper_closed(physics.gripper_close_commanded());
-    s.object_grasped(physics.object_grasped(0));
-    s.objects().clear();
-    for (int i = 0; i < physics.object_count(); ++i) {
-      msg::BodyState b;
-      b.id(physics.object_spec(i).id);
-      b.pose(dds::to_msg(physics.object_pose(i)));
-      b.is_target(i == 0);
-      s.objects().push_back(b);
-    }
-    s.receptacles().clear();
-    for (int i = 0; i < physics.receptacle_count(); ++i) {
-      msg::BodyState b;
-      b.id(physics.receptacle_spec(i).id);
-      b.pose(dds::to_msg(physics.receptacle_pose(i)));
-      b.is_target(i == 0);
-      s.receptacles().push_back(b);
-    }
+    msg::SimState& s = states_.sample();
+    bridge::fill_sim_state(env_, episode_id, step, stamp_ns, s);
     if (!states_.write(s)) spdlog::error("episode {} step {}: sim state not published", episode_id, step);
   }
 
@@ -252,7 +213,6 @@ class SimService {
   dds::Writer<msg::EpisodeStatus> statuses_;
   dds::Reader<msg::EpisodeCommand> commands_;
   dds::Reader<msg::Action> actions_;
-  msg::SimState state_ = dds::make_sample<msg::SimState>();
   std::set<uint64_t> finished_;
   uint64_t stale_actions_ = 0;
 };
