@@ -256,4 +256,53 @@ void grouped_entropy(const Matrix& log_probs, int groups, Vector& entropy) {
     entropy[i] = -(log_probs.row(i).array().exp() * log_probs.row(i).array()).sum();
 }
 
+void entropy_backward(const Matrix& log_probs, int groups, const Vector& weight, Matrix& dlogits) {
+  assert(groups > 0 && log_probs.cols() % groups == 0 && weight.size() == log_probs.rows());
+  const int bins = static_cast<int>(log_probs.cols()) / groups;
+  dlogits.resize(log_probs.rows(), log_probs.cols());
+  for (Eigen::Index i = 0; i < log_probs.rows(); ++i)
+    for (int d = 0; d < groups; ++d) {
+      const auto lp = log_probs.row(i).segment(d * bins, bins).array();
+      const float h = -(lp.exp() * lp).sum();
+      dlogits.row(i).segment(d * bins, bins).array() = -weight[i] * lp.exp() * (lp + h);
+    }
+}
+
+void sample_tokens(const Matrix& logits, int groups, float temperature, bool greedy, Rng& rng, TokenMatrix& tokens,
+                   Vector* logp) {
+  assert(groups > 0 && logits.cols() % groups == 0 && (greedy || temperature > 0.0f));
+  const int bins = static_cast<int>(logits.cols()) / groups;
+  const float inv_t = greedy ? 1.0f : 1.0f / temperature;
+  tokens.resize(logits.rows(), groups);
+  if (logp) logp->resize(logits.rows());
+  for (Eigen::Index i = 0; i < logits.rows(); ++i) {
+    double total_logp = 0.0;
+    for (int d = 0; d < groups; ++d) {
+      const float* z = logits.row(i).data() + d * bins;
+      int argmax = 0;
+      for (int k = 1; k < bins; ++k)
+        if (z[k] > z[argmax]) argmax = k;
+      const float max = z[argmax];
+      double sum = 0.0;
+      for (int k = 0; k < bins; ++k) sum += std::exp(static_cast<double>((z[k] - max) * inv_t));
+      int chosen = argmax;
+      if (!greedy) {
+        const double target = rng.uniform() * sum;
+        double cumulative = 0.0;
+        chosen = bins - 1;  // guards the rounding of the last partial sum
+        for (int k = 0; k < bins; ++k) {
+          cumulative += std::exp(static_cast<double>((z[k] - max) * inv_t));
+          if (target < cumulative) {
+            chosen = k;
+            break;
+          }
+        }
+      }
+      tokens(i, d) = chosen;
+      total_logp += static_cast<double>((z[chosen] - max) * inv_t) - std::log(sum);
+    }
+    if (logp) (*logp)[i] = static_cast<float>(total_logp);
+  }
+}
+
 }  // namespace ttvla::policy

@@ -312,6 +312,13 @@ void CompactVla::log_prob(const VlaWorkspace& ws, const TokenMatrix& tokens, Vec
 void CompactVla::backward_log_prob(const TokenMatrix& tokens, const Vector& weight, VlaWorkspace& ws,
                                    CompactVlaGrad& grad, bool train_base) const {
   assert(tokens.rows() == ws.batch && weight.size() == ws.batch);
+  log_prob_backward(ws.log_probs, tokens, weight, ws.dlogits);
+  backward_logits(ws.dlogits, ws, grad, train_base);
+}
+
+void CompactVla::backward_logits(const Matrix& dlogits, VlaWorkspace& ws, CompactVlaGrad& grad,
+                                 bool train_base) const {
+  assert(dlogits.rows() == ws.batch && dlogits.cols() == head.out_features());
   // The lowest layer that needs a gradient; with train_base the embedding (below everything).
   int lowest = kLayerCount;
   if (train_base) {
@@ -327,8 +334,7 @@ void CompactVla::backward_log_prob(const TokenMatrix& tokens, const Vector& weig
   if (lowest == kLayerCount) return;  // nothing to train
   const int kp_dims = 2 * config_.channels[3], ed = config_.embed_dim;
 
-  log_prob_backward(ws.log_probs, tokens, weight, ws.dlogits);
-  head.backward(ws.h2, ws.xa_head, ws.dlogits, grad.head, lowest < kHead ? &ws.dh2 : nullptr, train_base);
+  head.backward(ws.h2, ws.xa_head, dlogits, grad.head, lowest < kHead ? &ws.dh2 : nullptr, train_base);
   if (lowest >= kHead) return;
   relu_backward(ws.h2, ws.dh2, ws.dh2);
   fc2.backward(ws.h1, ws.xa_fc2, ws.dh2, grad.fc2, lowest < kFc2 ? &ws.dh1 : nullptr, train_base);

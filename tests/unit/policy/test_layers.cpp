@@ -233,5 +233,68 @@ TEST(ActionHeads, WeightedLogProbGradientMatchesFiniteDifference) {
     for (int d = 0; d < groups; ++d) EXPECT_NEAR(dlogits.row(i).segment(d * bins, bins).sum(), 0.0f, 1e-5f);
 }
 
+TEST(ActionHeads, EntropyGradientMatchesFiniteDifference) {
+  Rng rng(9);
+  const int groups = 7, bins = 256;
+  Matrix logits(2, groups * bins), lp, dlogits;
+  fill_normal(logits, rng, 2.0);
+  Vector weight(2);
+  weight << 1.0f, -0.5f;
+  Vector entropy;
+  auto eval = [&] {
+    grouped_log_softmax(logits, groups, lp);
+    double s = 0.0;  // in double: the entropy of 7 groups is ~30
+    for (int i = 0; i < 2; ++i)
+      for (Eigen::Index k = 0; k < lp.cols(); ++k) s -= weight[i] * std::exp(double(lp(i, k))) * double(lp(i, k));
+    return s;
+  };
+  eval();
+  entropy_backward(lp, groups, weight, dlogits);
+  expect_gradient_matches("entropy logits", logits.data(), dlogits.data(), logits.size(), eval, rng, 60, 5e-2f, 2e-2, 2e-4);
+  grouped_entropy(lp, groups, entropy);
+  EXPECT_NEAR(eval(), weight.dot(entropy), 1e-3);
+}
+
+TEST(ActionHeads, SamplingFollowsTheTemperedDistribution) {
+  // Two groups of 4 bins: probabilities softmax(z / T) at T = 1, sharper at T = 0.5.
+  Matrix logits(1, 8);
+  logits << std::log(0.1f), std::log(0.2f), std::log(0.3f), std::log(0.4f), 0.0f, 0.0f, 5.0f, 0.0f;
+  Rng rng(10);
+  TokenMatrix tokens;
+  Vector logp;
+  std::vector<int> counts(4, 0);
+  const int draws = 20000;
+  for (int n = 0; n < draws; ++n) {
+    sample_tokens(logits, 2, 1.0f, false, rng, tokens, &logp);
+    ++counts[tokens(0, 0)];
+    const double expected = std::log(0.1 + 0.1 * tokens(0, 0)) +
+                            (tokens(0, 1) == 2 ? 5.0 : 0.0) - std::log(3.0 + std::exp(5.0));
+    ASSERT_NEAR(logp[0], expected, 1e-5);
+  }
+  for (int k = 0; k < 4; ++k) EXPECT_NEAR(counts[k] / double(draws), 0.1 + 0.1 * k, 0.012) << "bin " << k;
+  // Seeded: the same seed gives the same tokens.
+  Rng a(3), b(3);
+  TokenMatrix ta, tb;
+  for (int n = 0; n < 10; ++n) {
+    sample_tokens(logits, 2, 1.0f, false, a, ta, nullptr);
+    sample_tokens(logits, 2, 1.0f, false, b, tb, nullptr);
+    EXPECT_EQ(ta, tb);
+  }
+  // Greedy: the argmax, no draws.
+  Rng g(4);
+  const uint64_t before = Rng(4).next_u64();
+  sample_tokens(logits, 2, 1.0f, true, g, tokens, &logp);
+  EXPECT_EQ(tokens(0, 0), 3);
+  EXPECT_EQ(tokens(0, 1), 2);
+  EXPECT_EQ(g.next_u64(), before);
+  // Lower temperature: the mode gets likelier (0.4^2 / (0.01 + 0.04 + 0.09 + 0.16) = 0.533).
+  std::fill(counts.begin(), counts.end(), 0);
+  for (int n = 0; n < draws; ++n) {
+    sample_tokens(logits, 2, 0.5f, false, rng, tokens, nullptr);
+    ++counts[tokens(0, 0)];
+  }
+  EXPECT_NEAR(counts[3] / double(draws), 0.16 / 0.30, 0.012);
+}
+
 }  // namespace
 }  // namespace ttvla::policy

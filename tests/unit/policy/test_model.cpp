@@ -132,6 +132,31 @@ TEST(CompactVla, LogProbGradientMatchesFiniteDifference) {
   }
 }
 
+TEST(CompactVla, EntropyGradientThroughTheModel) {
+  Rng rng(30);
+  CompactVla model = make_model(rng, {"film3", "fc2", "head"});
+  Batch batch = make_batch(model, 2, 16, 12, rng);
+  Vector weight(2);
+  weight << 1.0f, 0.5f;
+  VlaWorkspace ws;
+  auto loss = [&] {
+    model.forward(batch.inputs, ws);
+    double s = 0.0;
+    for (int i = 0; i < 2; ++i)
+      for (Eigen::Index k = 0; k < ws.log_probs.cols(); ++k)
+        s -= weight[i] * std::exp(double(ws.log_probs(i, k))) * double(ws.log_probs(i, k));
+    return s;
+  };
+  loss();
+  Matrix dlogits;
+  entropy_backward(ws.log_probs, ActionTokenizer::kDims, weight, dlogits);
+  CompactVlaGrad grad;
+  model.init_grad(grad);
+  model.backward_logits(dlogits, ws, grad, false);
+  for (const ParamRef& p : model.lora_params(grad))
+    test::expect_gradient_matches(p.name, p.value, p.grad, p.size, loss, rng, 6, 1e-2f, 3e-2, 2e-3);
+}
+
 TEST(CompactVla, BaseGradientMatchesFiniteDifference) {
   Rng rng(22);
   CompactVla model = make_model(rng, {});

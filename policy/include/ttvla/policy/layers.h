@@ -113,5 +113,15 @@ void gather_log_prob(const Matrix& log_probs, const TokenMatrix& tokens, Vector&
 void log_prob_backward(const Matrix& log_probs, const TokenMatrix& tokens, const Vector& weight, Matrix& dlogits);
 // Per-sample entropy of the factorised action distribution, summed over the groups.
 void grouped_entropy(const Matrix& log_probs, int groups, Vector& entropy);
+// Gradient of sum_i weight[i] * entropy[i]: dlogits[i, d, k] = -weight[i] p_k (log p_k + H_d)
+// (for the entropy-minimisation baseline and entropy bonuses).
+void entropy_backward(const Matrix& log_probs, int groups, const Vector& weight, Matrix& dlogits);
+
+// Draws one token per group from softmax(logits_d / temperature) (temperature > 0) by inverse
+// CDF with one rng.uniform() per group, or takes the argmax when greedy (no draws). logp (if not
+// null) receives the chosen tokens' log-probability under softmax(logits / temperature).
+// Allocation-free once `tokens` and `logp` have their shapes.
+void sample_tokens(const Matrix& logits, int groups, float temperature, bool greedy, Rng& rng, TokenMatrix& tokens,
+                   Vector* logp);
 
 }  // namespace ttvla::policy

@@ -115,6 +115,9 @@ class CompactVla {
   // After forward_features, only layers from fc1 up can receive gradients (asserted).
   void backward_log_prob(const TokenMatrix& tokens, const Vector& weight, VlaWorkspace& ws, CompactVlaGrad& grad,
                          bool train_base) const;
+  // The same from any dL/dlogits (batch x 7*256), e.g. entropy_backward's for the
+  // entropy-minimisation baseline, or a sum of several terms.
+  void backward_logits(const Matrix& dlogits, VlaWorkspace& ws, CompactVlaGrad& grad, bool train_base) const;
 
   void init_grad(CompactVlaGrad& grad) const;
   // Views for AdamW / clip_grad_norm; `grad` must be sized by init_grad and outlive them.
