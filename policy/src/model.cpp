@@ -233,9 +233,55 @@ void CompactVla::preprocess(const std::vector<VlaInput>& batch, VlaWorkspace& ws
 
 void CompactVla::forward(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const {
   assert(!batch.empty());
+  preprocess(batch, ws);
+  forward_preprocessed(batch, ws);
+}
+
+void CompactVla::forward(const std::vector<VlaInput>& batch, VlaWorkspace& ws, const Augmentation& aug,
+                         Rng& rng) const {
+  assert(!batch.empty());
+  preprocess(batch, ws);
+  augment(aug, static_cast<int>(batch.size()), rng, ws);
+  forward_preprocessed(batch, ws);
+}
+
+void CompactVla::augment(const Augmentation& aug, int n, Rng& rng, VlaWorkspace& ws) const {
+  const int h = config_.image_h, w = config_.image_w, shift = aug.max_shift_px;
+  const size_t plane = static_cast<size_t>(h) * w * 3;
+  ws.augment_scratch.resize(plane);
+  for (int s = 0; s < n; ++s) {
+    float* img = ws.image.data() + s * plane;
+    if (shift > 0) {
+      // DrQ: pad by replicating the edge, crop back at a random offset = shift with clamping.
+      const int dy = static_cast<int>(rng.below(2 * shift + 1)) - shift;
+      const int dx = static_cast<int>(rng.below(2 * shift + 1)) - shift;
+      std::copy(img, img + plane, ws.augment_scratch.begin());
+      for (int y = 0; y < h; ++y) {
+        const int sy = std::clamp(y + dy, 0, h - 1);
+        for (int x = 0; x < w; ++x) {
+          const int sx = std::clamp(x + dx, 0, w - 1);
+          const float* src = ws.augment_scratch.data() + (static_cast<size_t>(sy) * w + sx) * 3;
+          std::copy(src, src + 3, img + (static_cast<size_t>(y) * w + x) * 3);
+        }
+      }
+    }
+    if (aug.contrast == 0.0f && aug.channel_gain == 0.0f && aug.brightness == 0.0f) continue;
+    // Colour jitter: contrast about the sample's mean, per-channel gain, brightness offset.
+    const float contrast = static_cast<float>(rng.uniform(1.0 - aug.contrast, 1.0 + aug.contrast));
+    const float brightness = static_cast<float>(rng.uniform(-aug.brightness, aug.brightness));
+    float gain[3];
+    for (float& g : gain) g = static_cast<float>(rng.uniform(1.0 - aug.channel_gain, 1.0 + aug.channel_gain));
+    double mean = 0.0;
+    for (size_t i = 0; i < plane; ++i) mean += img[i];
+    const float m = static_cast<float>(mean / static_cast<double>(plane));
+    for (size_t i = 0; i < plane; ++i)
+      img[i] = std::clamp(((img[i] - m) * contrast + m) * gain[i % 3] + brightness, -1.0f, 1.0f);
+  }
+}
+
+void CompactVla::forward_preprocessed(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const {
   const int n = static_cast<int>(batch.size());
   ws.batch = n;
-  preprocess(batch, ws);
 
   // Instruction embedding (mean of the token rows) and standardised proprio, into the fusion input.
   const int kp_dims = 2 * config_.channels[3], pd = config_.proprio_dims, ed = config_.embed_dim;

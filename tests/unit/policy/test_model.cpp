@@ -240,6 +240,68 @@ TEST(CompactVla, FeaturesPathMatchesFullForward) {
   EXPECT_FALSE(model.features_frozen());
 }
 
+TEST(CompactVla, DownscaleIsAnAreaAverage) {
+  Rng rng(31);
+  CompactVla model(small_config());  // 16 x 12
+  model.init_base(rng);
+  // Integer factor (80 x 60 -> 16 x 12): 5 x 5 box means, scaled to [-1, 1].
+  Batch batch = make_batch(model, 2, 80, 60, rng);
+  VlaWorkspace ws;
+  model.forward(batch.inputs, ws);
+  ASSERT_EQ(ws.image.rows(), 2 * 16 * 12);
+  for (int s : {0, 1})
+    for (int y : {0, 7, 11})
+      for (int x : {0, 9, 15})
+        for (int c = 0; c < 3; ++c) {
+          double sum = 0.0;
+          for (int dy = 0; dy < 5; ++dy)
+            for (int dx = 0; dx < 5; ++dx) sum += batch.frames[s][((5 * y + dy) * 80 + 5 * x + dx) * 3 + c];
+          EXPECT_NEAR(ws.image((s * 12 + y) * 16 + x, c), sum / 25.0 / 127.5 - 1.0, 1e-5);
+        }
+  // Non-integer factor: a constant frame stays constant (weights sum to 1).
+  Batch odd = make_batch(model, 1, 37, 23, rng);
+  std::fill(odd.frames[0].begin(), odd.frames[0].end(), uint8_t{200});
+  model.forward(odd.inputs, ws);
+  EXPECT_LT((ws.image.array() - (200.0f / 127.5f - 1.0f)).abs().maxCoeff(), 1e-5f);
+}
+
+TEST(CompactVla, AugmentationShiftsAndJittersDeterministically) {
+  Rng rng(32);
+  CompactVla model(small_config());
+  model.init_base(rng);
+  Batch batch = make_batch(model, 2, 32, 24, rng);
+  VlaWorkspace plain, a, b;
+  model.forward(batch.inputs, plain);
+  Augmentation none;
+  none.max_shift_px = 0;
+  none.contrast = none.channel_gain = none.brightness = 0.0f;
+  Rng r0(1);
+  model.forward(batch.inputs, a, none, r0);
+  EXPECT_EQ(a.image, plain.image);  // a null augmentation is the identity
+  EXPECT_EQ(a.logits, plain.logits);
+  Augmentation shift_only = none;
+  shift_only.max_shift_px = 3;
+  Rng r1(2), r2(2);
+  model.forward(batch.inputs, a, shift_only, r1);
+  model.forward(batch.inputs, b, shift_only, r2);
+  EXPECT_EQ(a.image, b.image);  // seeded
+  // A shift moves content: some row-major pixel block of the plain image reappears offset.
+  bool found = false;
+  for (int dy = -3; dy <= 3 && !found; ++dy)
+    for (int dx = -3; dx <= 3 && !found; ++dx) {
+      bool match = true;
+      for (int y = 3; y < 9 && match; ++y)
+        for (int x = 3; x < 13 && match; ++x)
+          match = a.image.row(y * 16 + x) == plain.image.row((y + dy) * 16 + x + dx);
+      found = match;
+    }
+  EXPECT_TRUE(found);
+  Rng r3(3);
+  model.forward(batch.inputs, a, Augmentation{}, r3);
+  EXPECT_LE(a.image.cwiseAbs().maxCoeff(), 1.0f);
+  EXPECT_GT((a.image - plain.image).cwiseAbs().maxCoeff(), 1e-3f);
+}
+
 TEST(CompactVla, ZeroBEqualsBase) {
   Rng rng(24);
   CompactVla model(small_config());

@@ -45,6 +45,15 @@ struct LoraTargets {
   LoraConfig config;  // r = 32, alpha = 16
 };
 
+// Training-time image augmentation, applied per sample after the downscale (never at inference):
+// DrQ random shift (edge-replicating), then colour jitter. The image is in [-1, 1] and clamped.
+struct Augmentation {
+  int max_shift_px = 4;        // shift ~ U{-max, ..., max} per axis, in downscaled pixels
+  float contrast = 0.2f;       // scale about the sample mean ~ U(1 - c, 1 + c)
+  float channel_gain = 0.05f;  // per-channel gain ~ U(1 - g, 1 + g)
+  float brightness = 0.1f;     // offset ~ U(-b, b)
+};
+
 // One observation of a batch. The pointers must stay valid during forward.
 struct VlaInput {
   const uint8_t* rgb = nullptr;  // height x width x 3, row-major, top row first
@@ -63,6 +72,7 @@ struct VlaWorkspace {
   std::vector<float> tap_x_weight, tap_y_weight;
   std::vector<float> row_pass;  // in_h x image_w x 3
   Matrix image;                 // n*h*w x 3
+  std::vector<float> augment_scratch;
   ImageShape shape[5];          // image, conv1..conv4 outputs
   Matrix conv_out[4], act[4];   // conv outputs (pre-activation; FiLM outputs for 2..4) and ReLUs
   Matrix film_in[3];            // conv2..4 raw outputs (FiLM inputs)
@@ -100,6 +110,8 @@ class CompactVla {
 
   // Logits (ws.logits) and per-group log-probabilities (ws.log_probs) of a batch.
   void forward(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const;
+  // The same with training augmentation drawn from `rng` (behaviour cloning).
+  void forward(const std::vector<VlaInput>& batch, VlaWorkspace& ws, const Augmentation& aug, Rng& rng) const;
   // The fusion MLP and heads only, from fusion inputs saved from an earlier forward (ws.fused rows:
   // keypoints, standardised proprio, instruction embedding). While the adapter lives above them
   // (features_frozen()), they do not change during test-time learning, so a learner keeps one
@@ -154,6 +166,8 @@ class CompactVla {
  private:
   void preprocess(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const;
   void forward_mlp(VlaWorkspace& ws) const;
+  void forward_preprocessed(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const;
+  void augment(const Augmentation& aug, int n, Rng& rng, VlaWorkspace& ws) const;
   CompactVlaConfig config_;
 };
 
