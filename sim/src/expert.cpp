@@ -266,7 +266,12 @@ Action ScriptedExpert::act(const ExpertInput& in) {
   if ((phase_ == "approach" || phase_ == "descend") && resting_on_receptacle(g) && !in.object_grasped)
     set_phase("retreat");
 
-  const Eigen::Matrix3d grasp_rotation = robot::top_down_rotation(g.grasp_yaw);
+  // A parallel jaw grasps the same at yaw and yaw + pi: aim for whichever is nearer the current
+  // target, so the arm never turns half a revolution (which the wrist limits may forbid).
+  Eigen::Matrix3d grasp_rotation = robot::top_down_rotation(g.grasp_yaw);
+  const Eigen::Matrix3d flipped_grasp_rotation = robot::top_down_rotation(g.grasp_yaw + M_PI);
+  if (rotation_angle(target.linear(), flipped_grasp_rotation) < rotation_angle(target.linear(), grasp_rotation))
+    grasp_rotation = flipped_grasp_rotation;
   const double z_clear = g.object_top_z + robot::kTipBelowGraspM + 0.005;  // tips clear of the object
   double z_pre = std::max(g.grasp_z + params_.approach_height_m, g.object_top_z + robot::kTipBelowGraspM + kTipAboveTopM);
   // Far out the arm cannot come down top-down from high up: approach as high as it reaches,
