@@ -97,6 +97,22 @@ void CompactVlaGrad::set_zero() {
   embedding.setZero();
 }
 
+void CompactVlaGrad::add(const CompactVlaGrad& o) {
+  auto add_one = [](LoraLinearGrad& a, const LoraLinearGrad& b) {
+    assert(a.dW.size() == b.dW.size() && a.dA.size() == b.dA.size() && a.dB.size() == b.dB.size());
+    a.dW += b.dW;
+    a.db += b.db;
+    a.dA += b.dA;
+    a.dB += b.dB;
+  };
+  for (int i = 0; i < 4; ++i) add_one(conv[i], o.conv[i]);
+  for (int i = 0; i < 3; ++i) add_one(film[i], o.film[i]);
+  add_one(fc1, o.fc1);
+  add_one(fc2, o.fc2);
+  add_one(head, o.head);
+  embedding += o.embedding;
+}
+
 // ---------------------------------------------------------------- construction
 
 CompactVla::CompactVla(const CompactVlaConfig& config) : tokenizer(config.tokenizer), config_(config) {
@@ -125,6 +141,27 @@ void CompactVla::init_base(Rng& rng) {
   fc2.init_base(rng);
   head.init_base(rng);
   for (Eigen::Index i = 0; i < embedding.size(); ++i) embedding.data()[i] = static_cast<float>(rng.normal());
+}
+
+void CompactVla::fit_proprio(const std::vector<std::vector<float>>& proprio) {
+  if (proprio.empty()) throw std::invalid_argument("CompactVla::fit_proprio: no observations");
+  const int pd = config_.proprio_dims;
+  Eigen::VectorXd sum = Eigen::VectorXd::Zero(pd), sum_sq = Eigen::VectorXd::Zero(pd);
+  for (const auto& p : proprio) {
+    if (static_cast<int>(p.size()) != pd)
+      throw std::invalid_argument("CompactVla::fit_proprio: a row has " + std::to_string(p.size()) + " values, expected " +
+                                  std::to_string(pd));
+    for (int d = 0; d < pd; ++d) {
+      sum[d] += p[d];
+      sum_sq[d] += static_cast<double>(p[d]) * p[d];
+    }
+  }
+  const double n = static_cast<double>(proprio.size());
+  for (int d = 0; d < pd; ++d) {
+    const double mean = sum[d] / n;
+    proprio_mean[d] = static_cast<float>(mean);
+    proprio_std[d] = static_cast<float>(std::max(std::sqrt(std::max(sum_sq[d] / n - mean * mean, 0.0)), 1e-4));
+  }
 }
 
 const std::vector<std::string>& CompactVla::layer_names() {

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cassert>
 #include <cmath>
+#include <stdexcept>
 
 namespace ttvla::policy {
 
@@ -47,6 +48,44 @@ void AdamW::reset() {
   t_ = 0;
   for (auto& m : m_) std::fill(m.begin(), m.end(), 0.0f);
   for (auto& v : v_) std::fill(v.begin(), v.end(), 0.0f);
+}
+
+Safetensors AdamW::state() const {
+  Safetensors st;
+  for (size_t i = 0; i < params_.size(); ++i) {
+    const int64_t n = static_cast<int64_t>(params_[i].size);
+    st.tensors[params_[i].name + ".exp_avg"] = {{n}, m_[i]};
+    st.tensors[params_[i].name + ".exp_avg_sq"] = {{n}, v_[i]};
+  }
+  st.metadata["optimizer"] = "adamw";
+  st.metadata["step"] = std::to_string(t_);
+  return st;
+}
+
+void AdamW::load_state(const Safetensors& state, const std::string& source) {
+  if (state.tensors.size() != 2 * params_.size())
+    throw std::invalid_argument(source + ": optimiser state has " + std::to_string(state.tensors.size()) +
+                                " tensors, expected " + std::to_string(2 * params_.size()));
+  const auto step = state.metadata.find("step");
+  int t = 0;
+  try {
+    if (step == state.metadata.end()) throw std::invalid_argument("missing");
+    t = std::stoi(step->second);
+  } catch (const std::logic_error&) {
+    throw std::invalid_argument(source + ": optimiser state has no valid 'step'");
+  }
+  for (size_t i = 0; i < params_.size(); ++i)
+    for (const char* suffix : {".exp_avg", ".exp_avg_sq"}) {
+      const auto it = state.tensors.find(params_[i].name + suffix);
+      if (it == state.tensors.end() || it->second.data.size() != params_[i].size)
+        throw std::invalid_argument(source + ": optimiser state lacks '" + params_[i].name + suffix + "' of " +
+                                    std::to_string(params_[i].size) + " values");
+    }
+  for (size_t i = 0; i < params_.size(); ++i) {
+    m_[i] = state.tensors.at(params_[i].name + ".exp_avg").data;
+    v_[i] = state.tensors.at(params_[i].name + ".exp_avg_sq").data;
+  }
+  t_ = t;
 }
 
 float clip_grad_norm(const std::vector<ParamRef>& params, float max_norm) {

@@ -302,6 +302,40 @@ TEST(CompactVla, AugmentationShiftsAndJittersDeterministically) {
   EXPECT_GT((a.image - plain.image).cwiseAbs().maxCoeff(), 1e-3f);
 }
 
+TEST(CompactVla, GradientsOfSplitBatchesAddUp) {
+  Rng rng(33);
+  CompactVla model = make_model(rng, {"fc2", "head"});
+  Batch batch = make_batch(model, 4, 16, 12, rng);
+  const TokenMatrix tokens = random_tokens(4, rng);
+  Vector weight = Vector::Ones(4);
+  VlaWorkspace ws;
+  CompactVlaGrad whole, first, second;
+  for (auto* g : {&whole, &first, &second}) model.init_grad(*g);
+  model.forward(batch.inputs, ws);
+  model.backward_log_prob(tokens, weight, ws, whole, true);
+  const std::vector<VlaInput> a(batch.inputs.begin(), batch.inputs.begin() + 2), b(batch.inputs.begin() + 2, batch.inputs.end());
+  model.forward(a, ws);
+  model.backward_log_prob(tokens.topRows(2), weight.head(2), ws, first, true);
+  model.forward(b, ws);
+  model.backward_log_prob(tokens.bottomRows(2), weight.tail(2), ws, second, true);
+  first.add(second);
+  EXPECT_TRUE(first.head.dB.isApprox(whole.head.dB, 1e-4f));
+  EXPECT_TRUE(first.conv[0].dW.isApprox(whole.conv[0].dW, 1e-4f));
+  EXPECT_TRUE(first.embedding.isApprox(whole.embedding, 1e-4f));
+}
+
+TEST(CompactVla, FitProprioStandardises) {
+  CompactVla model(small_config());
+  std::vector<std::vector<float>> rows;
+  for (int i = 0; i < 100; ++i) rows.push_back({float(i), 2.0f, 0, 0, 0, 0, 0, float(i % 2)});
+  model.fit_proprio(rows);
+  EXPECT_NEAR(model.proprio_mean[0], 49.5f, 1e-4f);
+  EXPECT_NEAR(model.proprio_std[0], std::sqrt((100.0f * 100.0f - 1.0f) / 12.0f), 1e-3f);
+  EXPECT_FLOAT_EQ(model.proprio_std[1], 1e-4f);  // constant: floored
+  EXPECT_NEAR(model.proprio_std[7], 0.5f, 1e-6f);
+  EXPECT_THROW(model.fit_proprio({{1.0f, 2.0f}}), std::invalid_argument);
+}
+
 TEST(CompactVla, ZeroBEqualsBase) {
   Rng rng(24);
   CompactVla model(small_config());

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "ttvla/policy/optim.h"
+#include "ttvla/policy/safetensors.h"
 
 namespace ttvla::policy {
 namespace {
@@ -58,6 +59,25 @@ TEST(AdamW, ZeroGradientOnlyDecays) {
   opt.step();
   EXPECT_FLOAT_EQ(p[0], 0.995f);
   EXPECT_FLOAT_EQ(p[1], -1.99f);
+}
+
+TEST(AdamW, StateRoundTripResumesExactly) {
+  std::vector<float> p = {0.5f, -1.0f}, g = {0.3f, -0.2f};
+  AdamWConfig cfg;
+  cfg.lr = 0.05f;
+  cfg.weight_decay = 0.1f;
+  AdamW a(cfg, {{"w", p.data(), g.data(), 2}});
+  a.step();
+  a.step();
+  std::vector<float> q = p;
+  AdamW b(cfg, {{"w", q.data(), g.data(), 2}});
+  b.load_state(from_safetensors_bytes(to_safetensors_bytes(a.state())), "ckpt");
+  EXPECT_EQ(b.steps_taken(), 2);
+  a.step();
+  b.step();
+  EXPECT_EQ(p, q);
+  AdamW c(cfg, {{"other", q.data(), g.data(), 2}});
+  EXPECT_THROW(c.load_state(a.state(), "ckpt"), std::invalid_argument);
 }
 
 TEST(ClipGradNorm, ScalesOnlyAboveMax) {

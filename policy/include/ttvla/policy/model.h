@@ -91,6 +91,8 @@ struct CompactVlaGrad {
   LoraLinearGrad conv[4], film[3], fc1, fc2, head;
   Matrix embedding;  // buckets x embed_dim (base only)
   void set_zero();
+  // this += other (same shapes): per-thread gradients of a data-parallel step, summed.
+  void add(const CompactVlaGrad& other);
 };
 
 class CompactVla {
@@ -158,6 +160,9 @@ class CompactVla {
   InstructionTokenizer tokenizer;
   ActionTokenizer actions;
   Vector proprio_mean, proprio_std;  // standardisation of the proprio input
+  // Sets proprio_mean / proprio_std from training observations (std floored at 1e-4 so a
+  // constant input, e.g. an unused quaternion component, stays finite). Each row has proprio_dims.
+  void fit_proprio(const std::vector<std::vector<float>>& proprio);
   Matrix embedding;                  // buckets x embed_dim
   Conv2d conv[4];
   Film film[3];

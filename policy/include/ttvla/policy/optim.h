@@ -6,6 +6,8 @@
 #include <string>
 #include <vector>
 
+#include "ttvla/policy/safetensors.h"
+
 namespace ttvla::policy {
 
 // One parameter tensor and its gradient, both `size` floats (the optimiser does not own them).
@@ -33,6 +35,13 @@ class AdamW {
   void reset();
   int steps_taken() const { return t_; }
   const AdamWConfig& config() const { return config_; }
+  // Learning-rate schedules change it between steps.
+  void set_lr(float lr) { config_.lr = lr; }
+
+  // Checkpoint/resume: tensors "<param>.exp_avg", "<param>.exp_avg_sq" and metadata "step".
+  // load_state throws std::invalid_argument naming `source` if names or sizes differ.
+  Safetensors state() const;
+  void load_state(const Safetensors& state, const std::string& source);
 
  private:
   AdamWConfig config_;
