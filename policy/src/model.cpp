@@ -268,6 +268,23 @@ void CompactVla::preprocess(const std::vector<VlaInput>& batch, VlaWorkspace& ws
   }
 }
 
+std::string CompactVla::check_input(const VlaInput& in, int expected_width, int expected_height) const {
+  if (!in.rgb) return "no image";
+  if (expected_width > 0 && (in.width != expected_width || in.height != expected_height))
+    return "frame is " + std::to_string(in.width) + "x" + std::to_string(in.height) + ", expected " +
+           std::to_string(expected_width) + "x" + std::to_string(expected_height);
+  if (in.width < config_.image_w || in.height < config_.image_h)
+    return "frame " + std::to_string(in.width) + "x" + std::to_string(in.height) + " is smaller than the model's " +
+           std::to_string(config_.image_w) + "x" + std::to_string(config_.image_h);
+  if (config_.proprio_dims > 0 && !in.proprio) return "no proprioception";
+  for (int d = 0; d < config_.proprio_dims; ++d)
+    if (!std::isfinite(in.proprio[d])) return "proprioception[" + std::to_string(d) + "] is not finite";
+  if (!in.instruction || in.instruction->empty()) return "no instruction tokens";
+  for (int32_t t : *in.instruction)
+    if (t < 0 || t >= embedding.rows()) return "instruction token " + std::to_string(t) + " out of range";
+  return {};
+}
+
 void CompactVla::forward(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const {
   assert(!batch.empty());
   preprocess(batch, ws);

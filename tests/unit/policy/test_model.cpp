@@ -336,6 +336,87 @@ TEST(CompactVla, FitProprioStandardises) {
   EXPECT_THROW(model.fit_proprio({{1.0f, 2.0f}}), std::invalid_argument);
 }
 
+TEST(CompactVla, CheckInputNamesTheProblem) {
+  Rng rng(34);
+  CompactVla model(small_config());
+  Batch batch = make_batch(model, 1, 32, 24, rng);
+  VlaInput in = batch.inputs[0];
+  EXPECT_EQ(model.check_input(in), "");
+  EXPECT_EQ(model.check_input(in, 32, 24), "");
+  EXPECT_EQ(model.check_input(in, 640, 480), "frame is 32x24, expected 640x480");
+  VlaInput small = in;
+  small.width = 8;
+  EXPECT_NE(model.check_input(small).find("smaller than"), std::string::npos);
+  std::array<float, 8> bad = batch.proprio[0];
+  bad[3] = std::nanf("");
+  VlaInput nan = in;
+  nan.proprio = bad.data();
+  EXPECT_EQ(model.check_input(nan), "proprioception[3] is not finite");
+  std::vector<int32_t> out_of_range = {1, 500};
+  VlaInput tokens = in;
+  tokens.instruction = &out_of_range;
+  EXPECT_EQ(model.check_input(tokens), "instruction token 500 out of range");
+  VlaInput none = in;
+  none.rgb = nullptr;
+  EXPECT_EQ(model.check_input(none), "no image");
+}
+
+// The learner's case at full size: default architecture, default targets (r = 32, alpha = 16),
+// K = 8 transitions from 640x480 frames, signed weights; one directional check per LoRA tensor.
+TEST(CompactVla, LogProbGradientAtFullSizeDefaults) {
+  Rng rng(35);
+  CompactVla model;
+  model.init_base(rng);
+  for (auto& f : model.film) fill_normal(f.linear.W, rng, 0.05);
+  model.attach_lora(LoraTargets{}, rng);
+  for (const std::string& name : model.lora_layers()) fill_normal(model.layer(name)->B, rng, 0.02);
+  Batch batch = make_batch(model, 8, 640, 480, rng);
+  const TokenMatrix tokens = random_tokens(8, rng);
+  Vector weight(8);
+  for (int i = 0; i < 8; ++i) weight[i] = static_cast<float>(rng.normal());
+  VlaWorkspace ws;
+  model.forward(batch.inputs, ws);
+  const Matrix features = ws.fused;
+  auto loss = [&] {
+    model.forward_features(features, ws);  // exact: the adapter is above the features
+    return test::weighted_log_prob(ws.log_probs, tokens, weight);
+  };
+  loss();
+  CompactVlaGrad grad;
+  model.init_grad(grad);
+  model.backward_log_prob(tokens, weight, ws, grad, false);
+  for (const ParamRef& p : model.lora_params(grad)) {
+    // Direction: the gradient's own plus a random one (unit each), so the derivative along it is
+    // large (~|g| / sqrt 2) and still tests the components orthogonal to g.
+    std::vector<float> dir(p.size), saved(p.value, p.value + p.size);
+    double g_norm = 0.0, r_norm = 0.0;
+    std::vector<double> r(p.size);
+    for (size_t j = 0; j < p.size; ++j) {
+      r[j] = rng.normal();
+      r_norm += r[j] * r[j];
+      g_norm += double(p.grad[j]) * p.grad[j];
+    }
+    g_norm = std::sqrt(g_norm);
+    r_norm = std::sqrt(r_norm);
+    ASSERT_GT(g_norm, 0.0) << p.name;
+    double norm = 0.0, analytic = 0.0;
+    for (size_t j = 0; j < p.size; ++j) {
+      dir[j] = static_cast<float>(p.grad[j] / g_norm + r[j] / r_norm);
+      norm += double(dir[j]) * dir[j];
+    }
+    norm = std::sqrt(norm);
+    for (size_t j = 0; j < p.size; ++j) analytic += p.grad[j] * dir[j] / norm;
+    const double eps = 2e-3;
+    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] + static_cast<float>(eps * dir[j] / norm);
+    const double up = loss();
+    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] - static_cast<float>(eps * dir[j] / norm);
+    const double down = loss();
+    std::copy(saved.begin(), saved.end(), p.value);
+    EXPECT_NEAR((up - down) / (2 * eps), analytic, 5e-3 + 2e-2 * std::abs(analytic)) << p.name;
+    EXPECT_GT(std::abs(analytic), 0.5 * g_norm) << p.name;
+  }
+}
+
 TEST(CompactVla, ZeroBEqualsBase) {
   Rng rng(24);
   CompactVla model(small_config());

@@ -110,6 +110,11 @@ class CompactVla {
   bool has_lora() const;
   std::vector<std::string> lora_layers() const;
 
+  // Why `input` cannot be fed to forward (empty string if it can): missing buffers, a frame
+  // other than expected_width x expected_height (0: any size at least the model's image size),
+  // non-finite proprio, empty or out-of-range instruction tokens. forward itself only asserts.
+  std::string check_input(const VlaInput& input, int expected_width = 0, int expected_height = 0) const;
+
   // Logits (ws.logits) and per-group log-probabilities (ws.log_probs) of a batch.
   void forward(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const;
   // The same with training augmentation drawn from `rng` (behaviour cloning).
