@@ -1,6 +1,7 @@
 // Layers of the compact VLA: forward and exact backward (see layers.h for the conventions).
 #include "ttvla/policy/layers.h"
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
 
@@ -34,18 +35,20 @@ void Conv2d::im2col(const Matrix& x, const ImageShape& in, Matrix& col) const {
     for (int oy = 0; oy < out.h; ++oy)
       for (int ox = 0; ox < out.w; ++ox) {
         float* row = col.row((n * out.h + oy) * out.w + ox).data();
+        // The in-bounds taps of one kernel row are adjacent pixels: one contiguous copy.
+        const int ix0 = ox * s - p;
+        const int kx_begin = std::max(0, -ix0), kx_end = std::min(k, in.w - ix0);
         for (int ky = 0; ky < k; ++ky) {
           const int iy = oy * s - p + ky;
-          for (int kx = 0; kx < k; ++kx) {
-            const int ix = ox * s - p + kx;
-            float* dst = row + (ky * k + kx) * c;
-            if (iy < 0 || iy >= in.h || ix < 0 || ix >= in.w) {
-              std::fill(dst, dst + c, 0.0f);
-            } else {
-              const float* src = x.row((n * in.h + iy) * in.w + ix).data();
-              std::copy(src, src + c, dst);
-            }
+          float* dst = row + ky * k * c;
+          if (iy < 0 || iy >= in.h || kx_begin >= kx_end) {
+            std::fill(dst, dst + k * c, 0.0f);
+            continue;
           }
+          std::fill(dst, dst + kx_begin * c, 0.0f);
+          const float* src = x.row((n * in.h + iy) * in.w + ix0 + kx_begin).data();
+          std::copy(src, src + (kx_end - kx_begin) * c, dst + kx_begin * c);
+          std::fill(dst + kx_end * c, dst + k * c, 0.0f);
         }
       }
 }
