@@ -1,7 +1,8 @@
 // ttvla_policy_bench: CompactVla timings on this machine, single-threaded: forward at batch 1
 // from a 640x480 frame (downscale included) and the LoRA log-likelihood gradient over K = 8
 // transitions (from cached fusion inputs: forward of the MLP and heads + backward; default
-// targets fc1, fc2, head). Prints p50/p90 in ms as JSON.
+// targets fc1, fc2, head), and a behaviour-cloning step (augmented forward + full backward,
+// batch 32). Prints p50/p90 in ms as JSON. Usage: ttvla_policy_bench [iterations]
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -64,9 +65,24 @@ int main(int argc, char** argv) {
       bwd.push_back(std::chrono::duration<double, std::milli>(t2 - t1).count());
     }
   }
+  // Behaviour cloning: forward with augmentation + full backward (base weights), batch 32.
+  const int bc = 32;
+  std::vector<VlaInput> bc_batch;
+  for (int i = 0; i < bc; ++i) bc_batch.push_back(batch[i % k]);
+  TokenMatrix bc_actions(bc, ActionTokenizer::kDims);
+  for (Eigen::Index i = 0; i < bc_actions.size(); ++i) bc_actions.data()[i] = static_cast<int32_t>(rng.below(256));
+  const Vector bc_weight = Vector::Constant(bc, -1.0f / bc);  // minimise the mean negative log-likelihood
+  VlaWorkspace ws_bc;
+  std::vector<double> bc_ms;
+  for (int it = 0; it < std::max(5, iterations / 20) + 2; ++it) {
+    const auto t0 = clock::now();
+    model.forward(bc_batch, ws_bc, Augmentation{}, rng);
+    model.backward_log_prob(bc_actions, bc_weight, ws_bc, grad, true);
+    if (it >= 2) bc_ms.push_back(std::chrono::duration<double, std::milli>(clock::now() - t0).count());
+  }
   std::printf("{\"forward_ms_p50\": %.3f, \"forward_ms_p90\": %.3f, \"lora_backward_k8_ms_p50\": %.3f, "
-              "\"lora_backward_k8_ms_p90\": %.3f, \"iterations\": %d}\n",
+              "\"lora_backward_k8_ms_p90\": %.3f, \"bc_step_b32_ms_p50\": %.3f, \"iterations\": %d}\n",
               percentile_ms(fwd, 0.5), percentile_ms(fwd, 0.9), percentile_ms(bwd, 0.5), percentile_ms(bwd, 0.9),
-              iterations);
+              percentile_ms(bc_ms, 0.5), iterations);
   return 0;
 }

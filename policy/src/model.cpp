@@ -449,23 +449,25 @@ void CompactVla::backward_logits(const Matrix& dlogits, VlaWorkspace& ws, Compac
   // Vision trunk: conv i (i = 3..0) with FiLM i - 1 above it (for i >= 1).
   ws.dkeypoints = ws.dfused.leftCols(kp_dims);
   const SpatialSoftmax keypoints(config_.keypoint_temperature);
-  keypoints.backward(ws.shape[4], ws.softmax, ws.keypoints, ws.dkeypoints, ws.dact);
+  keypoints.backward(ws.shape[4], ws.softmax, ws.keypoints, ws.dkeypoints, ws.dact[3]);
   static constexpr int kConvIndex[4] = {kConv1, kConv2, kConv3, kConv4};
   static constexpr int kFilmIndex[4] = {-1, kFilm1, kFilm2, kFilm3};
+  // One buffer per level, so that shapes never change between calls (no reallocation).
   for (int i = 3; i >= 0; --i) {
-    relu_backward(ws.act[i], ws.dact, ws.dpre);  // dL/d conv_out[i]
+    relu_backward(ws.act[i], ws.dact[i], ws.dpre[i]);  // dL/d conv_out[i]
+    const Matrix* dconv = &ws.dpre[i];                // dL/d conv i's raw output
     if (i >= 1) {
       const bool below_film = lowest < kFilmIndex[i];
       Matrix* dcond = train_base ? &ws.dcond : nullptr;
-      film[i - 1].backward(ws.film_in[i - 1], ws.shape[i + 1], ws.embedding, ws.dpre, ws.film_ws[i - 1],
-                           grad.film[i - 1], below_film ? &ws.dact : nullptr, dcond, train_base);
+      film[i - 1].backward(ws.film_in[i - 1], ws.shape[i + 1], ws.embedding, ws.dpre[i], ws.film_ws[i - 1],
+                           grad.film[i - 1], below_film ? &ws.dfilm_in[i - 1] : nullptr, dcond, train_base);
       if (dcond) ws.dembedding += ws.dcond;
       if (!below_film) break;
-      std::swap(ws.dact, ws.dpre);  // dpre = dL/d conv raw output
+      dconv = &ws.dfilm_in[i - 1];
     }
     const bool below_conv = lowest < kConvIndex[i] && i > 0;
     const Matrix& conv_in = i == 0 ? ws.image : ws.act[i - 1];
-    conv[i].backward(conv_in, ws.shape[i], ws.dpre, ws.conv_ws[i], grad.conv[i], below_conv ? &ws.dact : nullptr,
+    conv[i].backward(conv_in, ws.shape[i], *dconv, ws.conv_ws[i], grad.conv[i], below_conv ? &ws.dact[i - 1] : nullptr,
                      train_base);
     if (!below_conv) break;
   }

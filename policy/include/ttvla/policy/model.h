@@ -84,7 +84,8 @@ struct VlaWorkspace {
   Matrix fused, h1, h2, logits, log_probs;
   Matrix xa_fc1, xa_fc2, xa_head;
   // backward scratch
-  Matrix dlogits, dh2, dh1, dfused, dkeypoints, dact, dpre, dcond, dembedding;
+  Matrix dlogits, dh2, dh1, dfused, dkeypoints, dcond, dembedding;
+  Matrix dact[4], dpre[4], dfilm_in[3];  // dL/d act[i], dL/d conv_out[i], dL/d film_in[i]
 };
 
 struct CompactVlaGrad {
