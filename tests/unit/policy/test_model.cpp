@@ -417,6 +417,19 @@ TEST(CompactVla, LogProbGradientAtFullSizeDefaults) {
   }
 }
 
+TEST(CompactVla, BatchedForwardEqualsPerSample) {
+  Rng rng(36);
+  CompactVla model = make_model(rng);
+  Batch batch = make_batch(model, 3, 40, 30, rng);
+  VlaWorkspace all, one;
+  model.forward(batch.inputs, all);
+  for (int i = 0; i < 3; ++i) {
+    model.forward({batch.inputs[i]}, one);
+    EXPECT_LT((all.logits.row(i) - one.logits.row(0)).cwiseAbs().maxCoeff(), 1e-5f) << "sample " << i;
+  }
+  EXPECT_GT((all.logits.row(0) - all.logits.row(1)).cwiseAbs().maxCoeff(), 1e-4f);  // samples differ
+}
+
 TEST(CompactVla, ZeroBEqualsBase) {
   Rng rng(24);
   CompactVla model(small_config());
