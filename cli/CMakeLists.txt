@@ -2,6 +2,6 @@
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
   file(GLOB TTVLA_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
   add_executable(ttvla ${TTVLA_CLI_SOURCES})
-  target_link_libraries(ttvla PRIVATE ttvla_bridge ttvla_sim ttvla_dds ttvla_common CLI11::CLI11
-                                      nlohmann_json::nlohmann_json opencv_imgcodecs opencv_videoio)
+  target_link_libraries(ttvla PRIVATE ttvla_bridge ttvla_sim ttvla_dds ttvla_common ttvla_learner ttvla_policy
+                                      CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs opencv_videoio)
 endif()

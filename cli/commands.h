@@ -27,6 +27,7 @@ void add_collect_command(CLI::App& app);
 void add_eval_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_up_command(CLI::App& app);
+void add_verify_reference_command(CLI::App& app);
 
 // A one-line progress bar with rate and ETA on stderr (redrawn in place).
 class ProgressBar {

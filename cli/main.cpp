@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   ttvla::cli::add_eval_command(app);
   ttvla::cli::add_bench_command(app);
   ttvla::cli::add_up_command(app);
+  ttvla::cli::add_verify_reference_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -1,0 +1,74 @@
+// `ttvla verify-reference IN.json OUT.json`: solves every problem of a `ttvla-ppo-reference/1`
+// file (tests/data/ppo_lora_reference.json or any file of that format) with the project's
+// learner math and writes the answers under the keys of the file's expected values. Where the
+// input has expected values it also prints the agreement per quantity and fails on a mismatch.
+#include <nlohmann/json.hpp>
+
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <stdexcept>
+
+#include "commands.h"
+#include "ttvla/learner/reference.h"
+
+namespace ttvla::cli {
+namespace {
+
+struct VerifyOptions {
+  std::string in, out;
+  double rel_tol = 1e-4, abs_tol = 1e-6;
+};
+
+void run_verify(const VerifyOptions& o) {
+  std::ifstream f(o.in);
+  if (!f) throw std::runtime_error("cannot open " + o.in);
+  nlohmann::json in;
+  try {
+    in = nlohmann::json::parse(f);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw std::runtime_error(o.in + ": not JSON: " + e.what());
+  }
+  nlohmann::json answers;
+  try {
+    answers = learner::solve_reference(in);
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(o.in + ": " + e.what());
+  }
+  std::ofstream out(o.out);
+  out << answers.dump(1) << "\n";
+  if (!out) throw std::runtime_error("cannot write " + o.out);
+  std::printf("%s: %zu cases, %zu GAE problems answered\n", o.out.c_str(), answers["cases"].size(),
+              answers["gae"].size());
+
+  bool has_expected = false;
+  for (const auto& c : in["cases"]) has_expected = has_expected || c.contains("expected");
+  if (!has_expected) return;
+  int failed = 0;
+  std::printf("%-30s %7s %12s %12s %9s\n", "quantity", "numbers", "max abs err", "max rel err", "tol used");
+  for (const auto& a : learner::compare_reference(in, answers, o.rel_tol, o.abs_tol)) {
+    std::printf("%-30s %7zu %12.3g %12.3g %9.3f%s\n", a.key.c_str(), a.count, a.max_abs_error, a.max_rel_error,
+                a.max_tolerance_used, a.ok() ? "" : "  MISMATCH");
+    failed += a.ok() ? 0 : 1;
+  }
+  if (failed > 0) {
+    throw std::runtime_error(std::to_string(failed) + " quantities disagree with the expected values (tolerance " +
+                             std::to_string(o.rel_tol) + " relative, " + std::to_string(o.abs_tol) + " absolute)");
+  }
+  std::printf("all within %g relative (%g absolute for tiny values)\n", o.rel_tol, o.abs_tol);
+}
+
+}  // namespace
+
+void add_verify_reference_command(CLI::App& app) {
+  auto opts = std::make_shared<VerifyOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "verify-reference", "solve a ttvla-ppo-reference/1 file (PPO + LoRA + AdamW + GAE) and write the answers");
+  cmd->add_option("IN", opts->in, "reference problems (JSON)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("OUT", opts->out, "answers (JSON, the keys of the expected values)")->required();
+  cmd->add_option("--rel-tol", opts->rel_tol, "relative tolerance of the comparison")->capture_default_str();
+  cmd->add_option("--abs-tol", opts->abs_tol, "absolute tolerance for tiny values")->capture_default_str();
+  cmd->callback([opts] { run_verify(*opts); });
+}
+
+}  // namespace ttvla::cli
