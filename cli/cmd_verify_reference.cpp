@@ -41,12 +41,11 @@ void run_verify(const VerifyOptions& o) {
   std::printf("%s: %zu cases, %zu GAE problems answered\n", o.out.c_str(), answers["cases"].size(),
               answers["gae"].size());
 
-  bool has_expected = false;
-  for (const auto& c : in["cases"]) has_expected = has_expected || c.contains("expected");
-  if (!has_expected) return;
+  const auto agreements = learner::compare_reference(in, answers, o.rel_tol, o.abs_tol);
+  if (agreements.empty()) return;  // the file pins no expected values
   int failed = 0;
   std::printf("%-30s %7s %12s %12s %9s\n", "quantity", "numbers", "max abs err", "max rel err", "tol used");
-  for (const auto& a : learner::compare_reference(in, answers, o.rel_tol, o.abs_tol)) {
+  for (const auto& a : agreements) {
     std::printf("%-30s %7zu %12.3g %12.3g %9.3f%s\n", a.key.c_str(), a.count, a.max_abs_error, a.max_rel_error,
                 a.max_tolerance_used, a.ok() ? "" : "  MISMATCH");
     failed += a.ok() ? 0 : 1;

@@ -400,18 +400,18 @@ std::vector<ReferenceAgreement> compare_reference(const json& in, const json& an
   const json& cases = list(in, "cases");
   for (size_t i = 0; i < cases.size(); ++i) {
     const std::string where = "cases[" + std::to_string(i) + "]";
-    const Reader rc(cases[i], where);
-    compare_tree(where, rc.member("expected"), answer_at(answers, "cases", i), rel_tol, abs_tol, out);
+    if (!cases[i].is_object() || !cases[i].contains("expected")) continue;  // nothing pinned
+    compare_tree(where, cases[i].at("expected"), answer_at(answers, "cases", i), rel_tol, abs_tol, out);
   }
   if (in.contains("gae")) {
     const json& gae = list(in, "gae");
     for (size_t i = 0; i < gae.size(); ++i) {
       const std::string where = "gae[" + std::to_string(i) + "]";
-      const Reader rg(gae[i], where);
+      if (!gae[i].is_object() || !gae[i].contains("expected_advantage")) continue;
       const json* answer = answer_at(answers, "gae", i);
       const json* sub = nullptr;
       if (answer && answer->is_object() && answer->contains("expected_advantage")) sub = &answer->at("expected_advantage");
-      compare_leaf(where + ".expected_advantage", rg.member("expected_advantage"), sub, rel_tol, abs_tol, out);
+      compare_leaf(where + ".expected_advantage", gae[i].at("expected_advantage"), sub, rel_tol, abs_tol, out);
     }
   }
   return out;

@@ -31,9 +31,10 @@ struct ReferenceAgreement {
   bool ok() const { return failures == 0; }
 };
 
-// Walks every expected value of `in` (cases[i].expected.*, gae[i].expected_advantage) and compares
-// the answer at the same key: a number agrees when |answer - expected| <= max(rel_tol * |expected|,
-// abs_tol). A missing or mis-shaped answer is a failure of its key.
+// Walks every expected value of `in` (cases[i].expected.*, gae[i].expected_advantage; problems
+// without one are skipped) and compares the answer at the same key: a number agrees when
+// |answer - expected| <= max(rel_tol * |expected|, abs_tol). A missing or mis-shaped answer is a
+// failure of its key.
 std::vector<ReferenceAgreement> compare_reference(const nlohmann::json& in, const nlohmann::json& answers,
                                                   double rel_tol = 1e-4, double abs_tol = 1e-6);
 
