@@ -238,6 +238,9 @@ ScriptedExpert::ScriptedExpert(const ExpertParams& params, std::size_t caller_ei
 void ScriptedExpert::reset() {
   set_phase("approach");
   lost_steps_ = 0;
+  committed_grasp_yaw_rad_ = 0.0;
+  stalled_steps_ = 0;
+  last_target_yaw_rad_ = 0.0;
 }
 
 const std::string& ScriptedExpert::phase() const { return phase_; }
@@ -266,12 +269,26 @@ Action ScriptedExpert::act(const ExpertInput& in) {
   if ((phase_ == "approach" || phase_ == "descend") && resting_on_receptacle(g) && !in.object_grasped)
     set_phase("retreat");
 
-  // A parallel jaw grasps the same at yaw and yaw + pi: aim for whichever is nearer the current
-  // target, so the arm never turns half a revolution (which the wrist limits may forbid).
-  Eigen::Matrix3d grasp_rotation = robot::top_down_rotation(g.grasp_yaw);
-  const Eigen::Matrix3d flipped_grasp_rotation = robot::top_down_rotation(g.grasp_yaw + M_PI);
-  if (rotation_angle(target.linear(), flipped_grasp_rotation) < rotation_angle(target.linear(), grasp_rotation))
-    grasp_rotation = flipped_grasp_rotation;
+  // A parallel jaw grasps the same at yaw c and c + pi. When an approach starts the one nearer
+  // the target is committed to; later steps take the alternative nearest the committed yaw (so
+  // the choice does not flip while the wrist turns). If the target's yaw stops changing short of
+  // it for two steps (the wrist limits hold it), the commitment moves to the other one.
+  const double target_yaw_rad = std::atan2(target.linear()(1, 0), target.linear()(0, 0));
+  if (phase_ == "approach" && phase_steps_ == 0) committed_grasp_yaw_rad_ = target_yaw_rad;
+  const double grasp_yaw_rad =
+      committed_grasp_yaw_rad_ + std::remainder(g.grasp_yaw - committed_grasp_yaw_rad_, M_PI);
+  const Eigen::Matrix3d grasp_rotation = robot::top_down_rotation(grasp_yaw_rad);
+  if (phase_ == "approach" && rotation_angle(target.linear(), grasp_rotation) > params_.rotation_tolerance_rad &&
+      std::abs(std::remainder(target_yaw_rad - last_target_yaw_rad_, 2 * M_PI)) < 1e-3) {
+    if (++stalled_steps_ >= 2) {
+      committed_grasp_yaw_rad_ = grasp_yaw_rad + M_PI;
+      stalled_steps_ = 0;
+    }
+  } else {
+    committed_grasp_yaw_rad_ = grasp_yaw_rad;
+    stalled_steps_ = 0;
+  }
+  last_target_yaw_rad_ = target_yaw_rad;
   const double z_clear = g.object_top_z + robot::kTipBelowGraspM + 0.005;  // tips clear of the object
   double z_pre = std::max(g.grasp_z + params_.approach_height_m, g.object_top_z + robot::kTipBelowGraspM + kTipAboveTopM);
   // Far out the arm cannot come down top-down from high up: approach as high as it reaches,

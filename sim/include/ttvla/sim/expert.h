@@ -61,6 +61,10 @@ class ScriptedExpert {
   std::string phase_;
   int phase_steps_ = 0;   // steps spent in the current phase
   int lost_steps_ = 0;    // consecutive steps without a grasp while carrying
+  // The jaw can aim at yaw or yaw + pi: the one committed to (see act()).
+  double committed_grasp_yaw_rad_ = 0.0;
+  int stalled_steps_ = 0;
+  double last_target_yaw_rad_ = 0.0;
 };
 
 }  // namespace ttvla::sim
