@@ -119,9 +119,11 @@ TEST(Env, TextureOverlayBlendsAtTheTaskAlphaOverSceneParts) {
     EXPECT_NEAR(measured_alpha(e, is_scene_part, &n), alpha, 0.01) << task;
     EXPECT_GT(n, 2000u);
     // The table and background are untouched.
-    for (size_t p = 0; p < e.segmentation().size(); ++p)
-      if (!is_scene_part(e.segmentation()[p]))
+    for (size_t p = 0; p < e.segmentation().size(); ++p) {
+      if (!is_scene_part(e.segmentation()[p])) {
         ASSERT_EQ(e.rgb()[3 * p], e.rendered_rgb()[3 * p]) << task << " pixel " << p;
+      }
+    }
   }
 }
 
