@@ -5,7 +5,10 @@
 //   env_step_ms_p50         physics + render + publishing Observation and SimState, per control step
 //   obs_latency_us_p50      one Observation from this process to another (one-way, ping-pong / 2)
 //   frame_memcpy_us         memcpy of one 921,600-byte frame (the floor)
+//   eigen_sgemm_256_gflops  Eigen SGEMM at the SIMD level of this build (the numeric floor)
 #include <nlohmann/json.hpp>
+
+#include <Eigen/Core>
 
 #include <algorithm>
 #include <chrono>
@@ -58,12 +61,34 @@ double measure_frame_memcpy_us() {
   return percentile(us, 0.5);
 }
 
+// SGEMM 256x256x256 in Eigen as built here: the machine's numeric floor at this SIMD level.
+double measure_sgemm_gflops() {
+  using M = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic>;
+  const int n = 256;
+  M a = M::Random(n, n), b = M::Random(n, n), c(n, n);
+  std::vector<double> gflops;
+  for (int i = 0; i < 30; ++i) {
+    const auto t0 = Clock::now();
+    c.noalias() = a * b;
+    const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+    gflops.push_back(2.0 * n * n * n / s / 1e9);
+    a(0, 0) += c(1, 1) * 1e-9f;  // keeps every product observable
+  }
+  return percentile(gflops, 0.5);
+}
+
 void run_bench_sim(const BenchOptions& o) {
   const sim::Catalog catalog = sim::load_catalog(o.files.catalog);
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   nlohmann::json j;
   j["bench"] = "sim";
   j["frame_memcpy_us"] = measure_frame_memcpy_us();
+  j["eigen_sgemm_256_gflops"] = measure_sgemm_gflops();
+#if defined(__AVX2__)
+  j["simd"] = "avx2+fma (x86-64-v3 or higher)";
+#else
+  j["simd"] = "sse2 (x86-64)";
+#endif
 
   // Physics alone: expert episodes without rendering.
   {
