@@ -144,35 +144,29 @@ void Env::render_frame() {
   table.segment_id = kSegmentTable;
   table.casts_shadow = false;  // nothing is below it
   drawables_.push_back(table);
+  auto add = [this](int mesh, int texture, const Eigen::Vector3f& color, const Eigen::Isometry3d& pose,
+                    uint8_t segment) {
+    Drawable d;
+    d.mesh = mesh;
+    d.texture = texture;
+    d.color_rgb = color;
+    d.world_from_mesh = pose;
+    d.segment_id = segment;
+    drawables_.push_back(d);
+  };
   for (int r = 0; r < physics_->receptacle_count(); ++r) {
     const int i = receptacle_catalog_index_[r];
-    Drawable d;
-    d.mesh = receptacle_meshes_[i];
-    d.texture = receptacle_textures_[i];
-    d.color_rgb = catalog_.receptacles[i].color_rgb;
-    d.world_from_mesh = physics_->receptacle_pose(r);
-    d.segment_id = r == 0 ? kSegmentTargetReceptacle : kSegmentOtherReceptacle;
-    drawables_.push_back(d);
+    add(receptacle_meshes_[i], receptacle_textures_[i], catalog_.receptacles[i].color_rgb, physics_->receptacle_pose(r),
+        r == 0 ? kSegmentTargetReceptacle : kSegmentOtherReceptacle);
   }
   for (int o = 0; o < physics_->object_count(); ++o) {
     const int i = object_catalog_index_[o];
-    Drawable d;
-    d.mesh = object_meshes_[i];
-    d.texture = object_textures_[i];
-    d.color_rgb = catalog_.objects[i].color_rgb;
-    d.world_from_mesh = physics_->object_pose(o);
-    d.segment_id = o == 0 ? kSegmentTargetObject : kSegmentOtherObject;
-    drawables_.push_back(d);
+    add(object_meshes_[i], object_textures_[i], catalog_.objects[i].color_rgb, physics_->object_pose(o),
+        o == 0 ? kSegmentTargetObject : kSegmentOtherObject);
   }
   const auto links = physics_->robot_visuals();
-  for (size_t l = 0; l < links.size() && l < link_meshes_.size(); ++l) {
-    Drawable d;
-    d.mesh = link_meshes_[l];
-    d.color_rgb = links[l].color_rgb;
-    d.world_from_mesh = links[l].world_from_link;
-    d.segment_id = kSegmentRobot;
-    drawables_.push_back(d);
-  }
+  for (size_t l = 0; l < links.size() && l < link_meshes_.size(); ++l)
+    add(link_meshes_[l], -1, links[l].color_rgb, links[l].world_from_link, kSegmentRobot);
   const auto render_start = std::chrono::steady_clock::now();
   renderer_->render(camera_, drawables_, rendered_rgb_.data(), segmentation_.data());
   timing_.render_ms = ms_since(render_start);
