@@ -209,21 +209,6 @@ struct Outcome {
   std::string detail;
 };
 
-ExpertInput expert_input(const PhysicsWorld& w, bool obstacles) {
-  ExpertInput in;
-  in.ee_pose = w.ee_pose();
-  in.ee_target = w.ee_target();
-  in.gripper_opening_m = w.gripper_opening_m();
-  in.object_grasped = w.object_grasped(0);
-  in.object_pose = w.object_pose(0);
-  in.object_shape = w.object_spec(0).shape;
-  in.receptacle_pose = w.receptacle_pose(0);
-  in.receptacle_shape = w.receptacle_spec(0).shape;
-  if (!obstacles) return in;
-  for (int o = 1; o < w.object_count(); ++o) in.obstacles.push_back({w.object_pose(o), w.object_spec(o).shape});
-  for (int r = 1; r < w.receptacle_count(); ++r) in.obstacles.push_back({w.receptacle_pose(r), w.receptacle_spec(r).shape});
-  return in;
-}
 
 // CPU time of this thread: the physics rate without the noise of other processes on the machine.
 double thread_cpu_s() {
@@ -320,7 +305,7 @@ Outcome run_episode(PhysicsWorld& world, const Episode& e, Rng& rng, int horizon
   Outcome out;
   for (int step = 0; step < horizon; ++step) {
     if (e.teleport && step == kTeleportStep) world.teleport_object(0, teleport_to.xy.x(), teleport_to.xy.y(), teleport_to.yaw);
-    const Action a = expert.act(expert_input(world, obstacles));
+    const Action a = expert.act(observe_world(world, obstacles));
     if (trace) {
       const Eigen::Vector3d o = world.object_pose(0).translation();
       const Eigen::Vector3d p = world.ee_pose().translation();

@@ -214,21 +214,6 @@ const uint8_t* Env::overlay_rgb() const {
 
 SuccessCheck Env::check_success() const { return physics_->check_placement(0, 0); }
 
-ExpertInput Env::expert_input() const {
-  ExpertInput in;
-  in.ee_pose = physics_->ee_pose();
-  in.ee_target = physics_->ee_target();
-  in.gripper_opening_m = physics_->gripper_opening_m();
-  in.object_grasped = physics_->object_grasped(0);
-  in.object_pose = physics_->object_pose(0);
-  in.object_shape = physics_->object_spec(0).shape;
-  in.receptacle_pose = physics_->receptacle_pose(0);
-  in.receptacle_shape = physics_->receptacle_spec(0).shape;
-  for (int o = 1; o < physics_->object_count(); ++o)
-    in.obstacles.push_back({physics_->object_pose(o), physics_->object_spec(o).shape});
-  for (int r = 1; r < physics_->receptacle_count(); ++r)
-    in.obstacles.push_back({physics_->receptacle_pose(r), physics_->receptacle_spec(r).shape});
-  return in;
-}
+ExpertInput Env::expert_input() const { return observe_world(*physics_); }
 
 }  // namespace ttvla::sim

@@ -10,6 +10,7 @@
 #include <cmath>
 
 #include "physics_shapes.h"
+#include "ttvla/sim/physics.h"
 #include "robot_kinematics.h"
 
 namespace ttvla::sim {
@@ -233,6 +234,23 @@ void check_eigen_abi(std::size_t caller_alignment, const char* what);  // physic
 ScriptedExpert::ScriptedExpert(const ExpertParams& params, std::size_t caller_eigen_alignment) : params_(params) {
   check_eigen_abi(caller_eigen_alignment, "ScriptedExpert");
   reset();
+}
+
+ExpertInput observe_world(const PhysicsWorld& w, bool with_obstacles) {
+  ExpertInput in;
+  in.ee_pose = w.ee_pose();
+  in.ee_target = w.ee_target();
+  in.gripper_opening_m = w.gripper_opening_m();
+  in.object_grasped = w.object_grasped(0);
+  in.object_pose = w.object_pose(0);
+  in.object_shape = w.object_spec(0).shape;
+  in.receptacle_pose = w.receptacle_pose(0);
+  in.receptacle_shape = w.receptacle_spec(0).shape;
+  if (!with_obstacles) return in;
+  for (int o = 1; o < w.object_count(); ++o) in.obstacles.push_back({w.object_pose(o), w.object_spec(o).shape});
+  for (int r = 1; r < w.receptacle_count(); ++r)
+    in.obstacles.push_back({w.receptacle_pose(r), w.receptacle_spec(r).shape});
+  return in;
 }
 
 void ScriptedExpert::reset() {

@@ -37,19 +37,6 @@ ReceptacleSpec make_plate() {
   return r;
 }
 
-ExpertInput observe(const PhysicsWorld& w) {
-  ExpertInput in;
-  in.ee_pose = w.ee_pose();
-  in.ee_target = w.ee_target();
-  in.gripper_opening_m = w.gripper_opening_m();
-  in.object_grasped = w.object_grasped(0);
-  in.object_pose = w.object_pose(0);
-  in.object_shape = w.object_spec(0).shape;
-  in.receptacle_pose = w.receptacle_pose(0);
-  in.receptacle_shape = w.receptacle_spec(0).shape;
-  for (int o = 1; o < w.object_count(); ++o) in.obstacles.push_back({w.object_pose(o), w.object_spec(o).shape});
-  return in;
-}
 
 struct Result {
   bool placed = false;
@@ -64,7 +51,7 @@ Result run(PhysicsWorld& w, ScriptedExpert& expert, int horizon, F on_step) {
   Result r;
   for (int step = 0; step < horizon; ++step) {
     on_step(step);
-    const Action a = expert.act(observe(w));
+    const Action a = expert.act(observe_world(w));
     r.max_translation_m = std::max(r.max_translation_m, a.translation_m().norm());
     r.max_rotation_rad = std::max(r.max_rotation_rad, a.rotation_axis_angle_rad().norm());
     w.apply_action(a);
@@ -180,7 +167,7 @@ TEST(Expert, GraspsAcrossTheNarrowSide) {
   const double yaw = M_PI / 4;
   set_up(w, make_object(CollisionShape::Kind::Box, 0.035, 0.11, 0.05), 0.06, -0.06, yaw);
   for (int step = 0; step < 40 && expert.phase() != "lift"; ++step) {
-    w.apply_action(expert.act(observe(w)));
+    w.apply_action(expert.act(observe_world(w)));
     w.step_control();
   }
   ASSERT_EQ(expert.phase(), "lift");
@@ -198,7 +185,7 @@ TEST(Expert, DoesNotTurnForRoundObjects) {
   set_up(w, make_object(CollisionShape::Kind::Cylinder, 0.025, 0.08, 0.0, 'z'), 0.06, -0.06, 0.0);
   double max_rotation = 0.0;
   for (int step = 0; step < 12; ++step) {
-    const Action a = expert.act(observe(w));
+    const Action a = expert.act(observe_world(w));
     max_rotation = std::max(max_rotation, a.rotation_axis_angle_rad().norm());
     w.apply_action(a);
     w.step_control();
@@ -212,7 +199,7 @@ TEST(Expert, ResetStartsOverAtTheApproach) {
   PhysicsWorld w;
   set_up(w, make_object(CollisionShape::Kind::Box, 0.04, 0.1, 0.05), 0.075, -0.045, 0.0);
   for (int step = 0; step < 10; ++step) {
-    w.apply_action(expert.act(observe(w)));
+    w.apply_action(expert.act(observe_world(w)));
     w.step_control();
   }
   EXPECT_NE(expert.phase(), "approach");

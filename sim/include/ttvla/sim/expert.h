@@ -13,6 +13,8 @@
 
 namespace ttvla::sim {
 
+class PhysicsWorld;
+
 // Another object on the table, which the expert keeps its fingers away from and carries over.
 struct ExpertObstacle {
   Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
@@ -31,6 +33,10 @@ struct ExpertInput {
   CollisionShape receptacle_shape;
   std::vector<ExpertObstacle> obstacles;  // optional: the other objects
 };
+
+// What the expert sees of a world: target object 0 on receptacle 0; with_obstacles adds the
+// other objects and receptacles. The one construction used by Env, the tests and the trials.
+ExpertInput observe_world(const PhysicsWorld& world, bool with_obstacles = true);
 
 struct ExpertParams {
   double approach_height_m = 0.06;   // above the grasp point before descending
