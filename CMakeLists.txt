@@ -19,7 +19,8 @@ set(TTVLA_SIMD "x86-64-v3" CACHE STRING "SIMD level passed to -march (x86-64, x8
 # alignment (16 vs 32 bytes) with the SIMD level, so a struct holding one (Env, Camera, ...) would
 # have a different layout in a translation unit built without them (an ODR/ABI break).
 set(TTVLA_NUMERIC_FLAGS -O3 -march=${TTVLA_SIMD})
-add_compile_options(-Wall -Wextra -Wno-unused-parameter ${TTVLA_NUMERIC_FLAGS})
+# Designated initializers leave defaulted members out on purpose: no missing-initializer noise.
+add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers ${TTVLA_NUMERIC_FLAGS})
 
 find_package(PkgConfig REQUIRED)
 find_package(fastcdr REQUIRED)

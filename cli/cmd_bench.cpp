@@ -119,8 +119,11 @@ void run_bench_sim(const BenchOptions& o) {
     const std::string log = "/tmp/ttvla-bench-peer-" + std::to_string(getpid()) + ".log";
     ChildProcess peer(echo, dds::latency_echo_arguments(peer_options), log);
     sim::Env env(catalog, suite);
-    dds::Participant participant(
-        {.name = "ttvla-bench", .domain_id = peer_options.domain_id, .partition = peer_options.partition});
+    dds::ParticipantOptions participant_options;
+    participant_options.name = "ttvla-bench";
+    participant_options.domain_id = peer_options.domain_id;
+    participant_options.partition = peer_options.partition;
+    dds::Participant participant(participant_options);
     dds::EndpointOptions ping;
     ping.topic = "ttvla/bench/observation_ping";
     dds::Writer<msg::Observation> observations(participant, ping);
