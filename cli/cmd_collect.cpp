@@ -30,7 +30,7 @@ struct CollectOptions {
   int episodes = 10;
   uint64_t seed = 0;
   std::string out;
-  std::string frame_size = "160x120";
+  std::string frame_size = "128x96";  // the compact VLA's input size (640x480 / 5)
   double action_noise_m = 0.0;
 };
 

@@ -18,6 +18,7 @@
 #include "process.h"
 #include "ttvla/common/shutdown.h"
 #include "ttvla/dds/endpoint.h"
+#include "ttvla/policy/actor.h"
 
 namespace ttvla::cli {
 namespace {
@@ -36,6 +37,10 @@ struct EvalOptions {
   int horizon_steps = 160;
   double episode_timeout_s = 300;
   int domain = -1;
+  // --policy vla
+  std::string weights = policy::default_model_path();
+  float temperature = 1.0f;
+  bool greedy = false;
 };
 
 struct EpisodeRecord {
@@ -55,6 +60,11 @@ void write_results(const EvalOptions& o, const std::vector<std::string>& tasks, 
   j["seed"] = o.seed;
   j["mode"] = o.mode;
   j["horizon_steps"] = o.horizon_steps;
+  if (o.policy == "vla") {
+    j["weights"] = o.weights;
+    j["temperature"] = o.temperature;
+    j["greedy"] = o.greedy;
+  }
   j["tasks"] = nlohmann::json::array();
   int failed_runs = 0;
   for (const auto& task : tasks)
@@ -130,9 +140,16 @@ void run_eval(const EvalOptions& o) {
   services.push_back(std::make_unique<ChildProcess>(
       bin + "/ttvla-sim", std::vector<std::string>{"--catalog", o.files.catalog, "--tasks", o.files.tasks},
       o.out + "/logs/ttvla-sim.log"));
-  services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-expert",
-                                                    std::vector<std::string>{"--catalog", o.files.catalog},
-                                                    o.out + "/logs/ttvla-expert.log"));
+  if (o.policy == "expert") {
+    services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-expert",
+                                                      std::vector<std::string>{"--catalog", o.files.catalog},
+                                                      o.out + "/logs/ttvla-expert.log"));
+  } else {
+    std::vector<std::string> args = {"--weights", o.weights, "--temperature", std::to_string(o.temperature)};
+    if (o.greedy) args.push_back("--greedy");
+    services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-inference", args,
+                                                      o.out + "/logs/ttvla-inference.log"));
+  }
 
   dds::Participant participant({.name = "ttvla-eval", .domain_id = static_cast<uint32_t>(domain)});
   dds::Writer<msg::EpisodeCommand> commands(participant);
@@ -210,7 +227,11 @@ void run_eval(const EvalOptions& o) {
 
 void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   o.files.add_options(cmd);
-  cmd->add_option("--policy", o.policy, "policy participant")->check(CLI::IsMember({"expert"}))->capture_default_str();
+  cmd->add_option("--policy", o.policy, "policy participant: the scripted expert or the compact VLA")
+      ->check(CLI::IsMember({"expert", "vla"}))->capture_default_str();
+  cmd->add_option("--weights", o.weights, "--policy vla: base weights")->capture_default_str();
+  cmd->add_option("--temperature", o.temperature, "--policy vla: sampling temperature")->capture_default_str();
+  cmd->add_flag("--greedy", o.greedy, "--policy vla: argmax actions instead of sampling");
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();
   cmd->add_option("--trials", o.trials, "episodes per task and arm")->capture_default_str();
   cmd->add_option("--seed", o.seed, "seed of the first trial (trial i uses seed + i)")->capture_default_str();

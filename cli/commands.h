@@ -28,6 +28,7 @@ void add_eval_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_up_command(CLI::App& app);
 void add_verify_reference_command(CLI::App& app);
+void add_train_command(CLI::App& app, int argc, char** argv);
 
 // A one-line progress bar with rate and ETA on stderr (redrawn in place).
 class ProgressBar {

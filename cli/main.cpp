@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   ttvla::cli::add_bench_command(app);
   ttvla::cli::add_up_command(app);
   ttvla::cli::add_verify_reference_command(app);
+  ttvla::cli::add_train_command(app, argc, argv);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

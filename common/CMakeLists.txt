@@ -6,7 +6,8 @@ target_link_libraries(ttvla_common PUBLIC spdlog::spdlog yaml-cpp Eigen3::Eigen 
 target_compile_definitions(ttvla_common PUBLIC
   TTVLA_SOURCE_ASSETS_DIR="${TTVLA_SOURCE_ASSETS_DIR}"
   TTVLA_SOURCE_DEPLOY_DIR="${TTVLA_SOURCE_DEPLOY_DIR}"
-  TTVLA_SOURCE_SIM_DIR="${CMAKE_SOURCE_DIR}/sim")
+  TTVLA_SOURCE_SIM_DIR="${CMAKE_SOURCE_DIR}/sim"
+  TTVLA_SOURCE_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dds/CMakeLists.txt)
   add_subdirectory(dds)

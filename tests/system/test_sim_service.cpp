@@ -1,10 +1,6 @@
 // ttvla-sim and ttvla-expert as separate processes: determinism across processes, the lockstep
 // timeout, bad episode commands, and a short expert episode through DDS.
 #include <gtest/gtest.h>
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <limits>
@@ -13,53 +9,22 @@
 #include <vector>
 
 #include "ttvla/dds/endpoint.h"
-#include "ttvla/dds/shm.h"
 #include "../support/raw_writer.h"
-
-extern char** environ;
+#include "../support/service.h"
 
 using namespace ttvla;
 using namespace std::chrono_literals;
 
 namespace {
 
-// A service process for the duration of a test; SIGTERM + reap on destruction.
-class Service {
- public:
-  explicit Service(const std::string& name, std::vector<std::string> args = {}) {
-    const std::string path = std::string(TTVLA_BINARY_DIR) + "/bin/" + name;
-    std::vector<char*> argv{const_cast<char*>(path.c_str())};
-    for (auto& a : args_ = std::move(args)) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    EXPECT_EQ(posix_spawn(&pid_, path.c_str(), nullptr, nullptr, argv.data(), environ), 0) << path;
-  }
-  ~Service() {
-    if (pid_ <= 0) return;
-    kill(pid_, SIGTERM);
-    int status = 0;
-    for (int i = 0; i < 300 && waitpid(pid_, &status, WNOHANG) == 0; ++i) std::this_thread::sleep_for(10ms);
-    if (waitpid(pid_, &status, WNOHANG) == 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, &status, 0);
-    }
-  }
+using ttvla::testing::Service;
 
- private:
-  pid_t pid_ = -1;
-  std::vector<std::string> args_;
-};
-
-// Each test runs in a domain of its own so tests (and parallel ctest jobs) never cross-talk.
+// Each test runs in a domain and partition of its own so tests (and parallel ctest jobs) never cross-talk.
 class SimServiceTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    ttvla::dds::clean_shared_memory();
-    const char* base = std::getenv("TTVLA_DOMAIN_BASE");
-    domain_ = (base ? std::atoi(base) : 40) + 1 + static_cast<int>(getpid() % 50);
-    setenv("TTVLA_DOMAIN", std::to_string(domain_).c_str(), 1);
-    // A partition per test process as well: two tests that draw the same domain stay apart.
-    partition_ = "sim-test-" + std::to_string(getpid());
-    setenv("TTVLA_PARTITION", partition_.c_str(), 1);
+    domain_ = ttvla::testing::isolate_dds("sim-test");
+    partition_ = std::getenv("TTVLA_PARTITION");
   }
   int domain_ = 0;
   std::string partition_;

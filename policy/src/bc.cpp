@@ -1,0 +1,243 @@
+// Behaviour cloning of CompactVla (see bc.h).
+#include "ttvla/policy/bc.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <numeric>
+#include <set>
+#include <stdexcept>
+#include <thread>
+
+namespace ttvla::policy {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+std::vector<ActionTokenizer::Action> labels_of(const BcData& data, const std::vector<size_t>& indices) {
+  std::vector<ActionTokenizer::Action> out;
+  out.reserve(indices.size());
+  for (size_t i : indices) out.push_back(data.labels[i]);
+  return out;
+}
+
+}  // namespace
+
+void accumulate_bc_metrics(const Matrix& log_probs, const TokenMatrix& tokens, BcMetrics& sums) {
+  const int bins = ActionTokenizer::kBins;
+  for (Eigen::Index i = 0; i < log_probs.rows(); ++i) {
+    for (int d = 0; d < ActionTokenizer::kDims; ++d) {
+      Eigen::Index best = 0;
+      log_probs.row(i).segment(d * bins, bins).maxCoeff(&best);
+      const int label = tokens(i, d);
+      sums.loss -= log_probs(i, d * bins + label);
+      const bool hit = best == label;
+      sums.token_accuracy += hit;
+      if (d == ActionTokenizer::kGripperDim)
+        sums.gripper_accuracy += hit;
+      else
+        sums.within_2_bins += std::abs(static_cast<int>(best) - label) <= 2;
+    }
+  }
+}
+
+BcTrainer::BcTrainer(const BcData& data, CompactVla& model, const BcConfig& config, bool fit_statistics)
+    : data_(data), model_(model), config_(config), optimizer_({}, {}) {
+  if (data.size() == 0) throw std::invalid_argument("behaviour cloning: the dataset has no samples");
+  if (config.batch < config.threads || config.threads < 1 || config.epochs < 1)
+    throw std::invalid_argument("behaviour cloning: need epochs >= 1, threads >= 1 and batch >= threads");
+  if (!(config.val_fraction >= 0 && config.val_fraction < 0.5))
+    throw std::invalid_argument("behaviour cloning: val_fraction must be in [0, 0.5)");
+  if (model.has_lora()) throw std::invalid_argument("behaviour cloning trains the base model: detach LoRA first");
+
+  // Split by whole episodes so validation frames are not neighbours of training frames.
+  const int episodes = *std::max_element(data.episode.begin(), data.episode.end()) + 1;
+  std::vector<int> ids(episodes);
+  std::iota(ids.begin(), ids.end(), 0);
+  Rng split_rng = Rng(config.seed).fork(999);
+  for (int i = episodes - 1; i > 0; --i) std::swap(ids[i], ids[split_rng.below(static_cast<uint32_t>(i + 1))]);
+  const int val_episodes = config.val_fraction > 0 ? std::max(1, int(std::lround(episodes * config.val_fraction))) : 0;
+  std::set<int> val_set(ids.begin(), ids.begin() + std::min(val_episodes, episodes - 1));
+  for (size_t i = 0; i < data.size(); ++i) (val_set.count(data.episode[i]) ? val_ : train_).push_back(i);
+
+  if (fit_statistics) {
+    model.actions = ActionTokenizer::fit(labels_of(data, train_));
+    std::vector<std::vector<float>> proprio;
+    proprio.reserve(train_.size());
+    for (size_t i : train_) proprio.emplace_back(data.proprio[i].begin(), data.proprio[i].end());
+    model.fit_proprio(proprio);
+    for (const auto& text : data.instructions) model.tokenizer.add_known_words(text);
+  }
+  for (const auto& text : data.instructions) instruction_tokens_.push_back(model.tokenizer.encode(text));
+  label_tokens_.reserve(data.size());
+  for (const auto& a : data.labels) label_tokens_.push_back(model.actions.encode(a));
+
+  steps_per_epoch_ = static_cast<int>(train_.size() / config.batch);
+  if (steps_per_epoch_ == 0) throw std::invalid_argument("behaviour cloning: fewer training samples than one batch");
+  total_steps_ = steps_per_epoch_ * config.epochs;
+
+  slots_.resize(config.threads);
+  for (Slot& s : slots_) model.init_grad(s.grad);
+  model.init_grad(total_grad_);
+  params_ = model.base_params(total_grad_);
+  AdamWConfig adam;
+  adam.lr = config.lr;
+  adam.weight_decay = config.weight_decay;
+  optimizer_ = AdamW(adam, params_);
+}
+
+float BcTrainer::current_lr() const {
+  const float lr = config_.lr;
+  if (step_ < config_.warmup_steps) return lr * float(step_ + 1) / float(config_.warmup_steps);
+  const double progress = double(step_ - config_.warmup_steps) / std::max(1, total_steps_ - config_.warmup_steps);
+  const double cosine = 0.5 * (1.0 + std::cos(kPi * std::min(1.0, progress)));
+  return lr * float(config_.min_lr_fraction + (1.0 - config_.min_lr_fraction) * cosine);
+}
+
+void BcTrainer::order_for_epoch(int epoch) {
+  if (order_epoch_ == epoch) return;
+  order_ = train_;
+  Rng rng = Rng(config_.seed).fork(1000 + static_cast<uint64_t>(epoch));
+  for (size_t i = order_.size() - 1; i > 0; --i) std::swap(order_[i], order_[rng.below(static_cast<uint32_t>(i + 1))]);
+  order_epoch_ = epoch;
+}
+
+void BcTrainer::run_slice(Slot& slot, const std::vector<size_t>& indices, size_t begin, size_t end, bool train,
+                          uint64_t aug_seed, int slice) {
+  const int n = static_cast<int>(end - begin);
+  slot.sums = {};
+  if (n <= 0) return;
+  slot.inputs.resize(n);
+  slot.tokens.resize(n, ActionTokenizer::kDims);
+  for (int k = 0; k < n; ++k) {
+    const size_t i = indices[begin + k];
+    slot.inputs[k] = {data_.frame(i), data_.frame_w, data_.frame_h, data_.proprio[i].data(),
+                      &instruction_tokens_[data_.instruction[i]]};
+    for (int d = 0; d < ActionTokenizer::kDims; ++d) slot.tokens(k, d) = label_tokens_[i][d];
+  }
+  if (train) {
+    Rng rng = Rng(aug_seed).fork(static_cast<uint64_t>(slice));
+    model_.forward(slot.inputs, slot.ws, config_.augmentation, rng);
+    slot.grad.set_zero();
+    slot.weight.setConstant(n, -1.0f / static_cast<float>(config_.batch));  // d(mean -logp)
+    model_.backward_log_prob(slot.tokens, slot.weight, slot.ws, slot.grad, /*train_base=*/true);
+  } else {
+    model_.forward(slot.inputs, slot.ws);
+  }
+  accumulate_bc_metrics(slot.ws.log_probs, slot.tokens, slot.sums);
+}
+
+namespace {
+
+BcMetrics finish(const std::vector<BcMetrics>& parts, size_t samples) {
+  BcMetrics m;
+  for (const auto& p : parts) {
+    m.loss += p.loss;
+    m.token_accuracy += p.token_accuracy;
+    m.gripper_accuracy += p.gripper_accuracy;
+    m.within_2_bins += p.within_2_bins;
+  }
+  const double n = std::max<size_t>(1, samples);
+  m.loss /= n;
+  m.token_accuracy /= n * ActionTokenizer::kDims;
+  m.gripper_accuracy /= n;
+  m.within_2_bins /= n * (ActionTokenizer::kDims - 1);
+  return m;
+}
+
+// Runs fn(slice, begin, end) for `threads` contiguous slices of [0, n), slice 0 on this thread.
+template <typename Fn>
+void parallel_slices(int threads, size_t n, Fn fn) {
+  std::vector<std::thread> pool;
+  const size_t per = (n + threads - 1) / threads;
+  for (int t = 1; t < threads; ++t) {
+    const size_t b = std::min(n, t * per), e = std::min(n, (t + 1) * per);
+    pool.emplace_back([&fn, t, b, e] { fn(t, b, e); });
+  }
+  fn(0, 0, std::min(n, per));
+  for (auto& th : pool) th.join();
+}
+
+}  // namespace
+
+BcMetrics BcTrainer::step(float* grad_norm) {
+  assert(step_ < total_steps_);
+  const int epoch = step_ / steps_per_epoch_;
+  order_for_epoch(epoch);
+  const size_t first = static_cast<size_t>(step_ % steps_per_epoch_) * config_.batch;
+  const uint64_t aug_seed = Rng(config_.seed).fork(static_cast<uint64_t>(step_)).next_u64();
+  parallel_slices(config_.threads, config_.batch, [&](int t, size_t b, size_t e) {
+    run_slice(slots_[t], order_, first + b, first + e, true, aug_seed, t);
+  });
+  total_grad_.set_zero();
+  std::vector<BcMetrics> parts;
+  for (Slot& s : slots_) {
+    total_grad_.add(s.grad);
+    parts.push_back(s.sums);
+  }
+  const float norm = clip_grad_norm(params_, config_.max_grad_norm);
+  if (grad_norm) *grad_norm = norm;
+  optimizer_.set_lr(current_lr());
+  optimizer_.step();
+  ++step_;
+  return finish(parts, config_.batch);
+}
+
+BcMetrics BcTrainer::validate() {
+  std::vector<BcMetrics> parts;
+  const size_t chunk = static_cast<size_t>(config_.batch);
+  for (size_t first = 0; first < val_.size(); first += chunk) {
+    const size_t n = std::min(chunk, val_.size() - first);
+    parallel_slices(config_.threads, n, [&](int t, size_t b, size_t e) {
+      run_slice(slots_[t], val_, first + b, first + e, false, 0, t);
+    });
+    for (const Slot& s : slots_) parts.push_back(s.sums);
+  }
+  return finish(parts, val_.size());
+}
+
+void BcTrainer::save_checkpoint(const std::string& path) const {
+  Safetensors st = model_.to_safetensors();
+  st.metadata["bc.step"] = std::to_string(step_);
+  st.metadata["bc.seed"] = std::to_string(config_.seed);
+  st.metadata["bc.train_samples"] = std::to_string(train_.size());
+  st.metadata["bc.total_steps"] = std::to_string(total_steps_);
+  save_safetensors(path, st);
+  save_safetensors(path + ".optim", optimizer_.state());
+}
+
+void BcTrainer::resume(const std::string& path) {
+  const Safetensors st = load_safetensors(path);
+  auto meta = [&](const std::string& key) -> std::string {
+    auto it = st.metadata.find(key);
+    if (it == st.metadata.end()) throw std::invalid_argument(path + ": not a training checkpoint (no " + key + ")");
+    return it->second;
+  };
+  if (meta("bc.seed") != std::to_string(config_.seed) || meta("bc.train_samples") != std::to_string(train_.size()) ||
+      meta("bc.total_steps") != std::to_string(total_steps_))
+    throw std::invalid_argument(path + ": checkpoint was made with another seed, dataset or schedule (seed " +
+                                meta("bc.seed") + ", " + meta("bc.train_samples") + " training samples, " +
+                                meta("bc.total_steps") + " steps)");
+  const int step = std::stoi(meta("bc.step"));
+  CompactVla loaded = CompactVla::from_safetensors(st, path);
+  // Copy weights and statistics in place: params_ point into model_'s buffers.
+  model_.embedding = loaded.embedding;
+  for (int i = 0; i < 4; ++i) model_.conv[i] = loaded.conv[i];
+  for (int i = 0; i < 3; ++i) model_.film[i] = loaded.film[i];
+  model_.fc1 = loaded.fc1;
+  model_.fc2 = loaded.fc2;
+  model_.head = loaded.head;
+  model_.actions = loaded.actions;
+  model_.tokenizer = loaded.tokenizer;
+  model_.proprio_mean = loaded.proprio_mean;
+  model_.proprio_std = loaded.proprio_std;
+  params_ = model_.base_params(total_grad_);
+  AdamWConfig adam = optimizer_.config();
+  optimizer_ = AdamW(adam, params_);
+  optimizer_.load_state(load_safetensors(path + ".optim"), path + ".optim");
+  label_tokens_.clear();
+  for (const auto& a : data_.labels) label_tokens_.push_back(model_.actions.encode(a));
+  step_ = step;
+}
+
+}  // namespace ttvla::policy

@@ -1,0 +1,273 @@
+// ttvla-inference: the compact VLA as a DDS participant. It answers each Observation with an
+// Action (tokens, continuous action, logp, adapter_version, latency_us) from policy::Actor, and
+// applies the LoRA adapters the learner publishes on ttvla/lora_delta.
+//
+// Adapters. A LoraDelta is accepted only if it passed transport validation (sizes, finite values,
+// checksum), is for this base model, belongs to the current episode (any episode in continual
+// mode), is newer than the current adapter and fits the model's layers and shapes; otherwise the
+// reason is logged and counted and the current adapter stays. Versions count updates within an
+// episode (1, 2, ...); at each episode start the actor returns to the base adapter (version 0),
+// except in continual mode.
+// Lockstep. While a learner is on the graph (a LoraDelta writer is matched), the action for step
+// t must use adapter version floor(t / K): the service waits for it, bounded by --adapter-wait-ms,
+// and then acts with what it has (logged and counted). In realtime mode it never waits.
+#include <CLI/CLI.hpp>
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdio>
+#include <map>
+#include <mutex>
+#include <optional>
+
+#include "ttvla/bridge/lora_messages.h"
+#include "ttvla/common/log.h"
+#include "ttvla/common/shutdown.h"
+#include "ttvla/dds/endpoint.h"
+#include "ttvla/policy/actor.h"
+
+namespace {
+
+using namespace ttvla;
+using Clock = std::chrono::steady_clock;
+
+struct Options {
+  std::string weights = policy::default_model_path();
+  policy::ActorConfig actor;
+  std::string lora_layers = "fc1,fc2,head";
+  int update_interval = 8;
+  int adapter_wait_ms = 5000;
+  int command_wait_ms = 2000;
+  std::string frame_size = "640x480";  // the camera's; "any": whatever the model can take
+  int frame_w = 0, frame_h = 0;
+};
+
+// Counts by reason, with the first few of each reason logged.
+class ReasonCounter {
+ public:
+  explicit ReasonCounter(std::string what) : what_(std::move(what)) {}
+  void count(const std::string& reason, const std::string& detail) {
+    if (++counts_[reason] <= 5) spdlog::warn("{} rejected ({}): {}", what_, reason, detail);
+  }
+  uint64_t total() const {
+    uint64_t n = 0;
+    for (const auto& [k, v] : counts_) n += v;
+    return n;
+  }
+  std::string summary() const {
+    std::string s;
+    for (const auto& [k, v] : counts_) s += (s.empty() ? "" : ", ") + k + " " + std::to_string(v);
+    return s.empty() ? "none" : s;
+  }
+
+ private:
+  std::string what_;
+  std::map<std::string, uint64_t> counts_;
+};
+
+class InferenceService {
+ public:
+  InferenceService(const Options& o, policy::Actor actor)
+      : options_(o),
+        actor_(std::move(actor)),
+        participant_({.name = "ttvla-inference"}),
+        observations_(participant_),
+        commands_(participant_),
+        actions_(participant_),
+        deltas_(participant_, [this](const msg::LoraDelta& d) { on_delta(d); }) {}
+
+  void run() {
+    spdlog::info("ready on domain {}: base model {}, temperature {}{}, LoRA {} (r {}, alpha {}), K {}",
+                 participant_.domain_id(), actor_.base_model_id(), options_.actor.temperature,
+                 options_.actor.greedy ? " (greedy)" : "", options_.lora_layers, options_.actor.lora.config.rank,
+                 options_.actor.lora.config.alpha, options_.update_interval);
+    msg::Observation obs;
+    while (!shutdown_requested()) {
+      drain_commands();
+      apply_pending();
+      if (!observations_.take(obs, std::chrono::milliseconds(100))) continue;
+      const auto received = Clock::now();
+      handle(obs, received);
+    }
+    spdlog::info("shutting down: {} actions; observations rejected: {} (+{} at the transport); adapters applied {}, "
+                 "rejected: {} (+{} at the transport); adapter waits timed out {}",
+                 actions_written_, bad_observations_.summary(), observations_.reject_count(), adapters_applied_,
+                 bad_adapters_.summary(), deltas_.reject_count(), adapter_timeouts_);
+  }
+
+ private:
+  void on_delta(const msg::LoraDelta& d) {
+    std::lock_guard lock(mutex_);
+    pending_ = d;
+    arrived_.notify_all();
+  }
+
+  void drain_commands() {
+    msg::EpisodeCommand c;
+    while (commands_.try_take(c))
+      if (c.kind() == msg::START) commands_by_episode_[c.episode_id()] = c;
+  }
+
+  // Starts the episode of an observation: its command gives the seed, mode and continual flag.
+  void start_episode(uint64_t episode_id) {
+    auto it = commands_by_episode_.find(episode_id);
+    const auto deadline = Clock::now() + std::chrono::milliseconds(options_.command_wait_ms);
+    while (it == commands_by_episode_.end() && Clock::now() < deadline && !shutdown_requested()) {
+      msg::EpisodeCommand c;
+      if (commands_.take(c, std::chrono::milliseconds(20)) && c.kind() == msg::START)
+        commands_by_episode_[c.episode_id()] = c;
+      it = commands_by_episode_.find(episode_id);
+    }
+    episode_ = episode_id;
+    if (it == commands_by_episode_.end()) {
+      spdlog::warn("episode {}: no EpisodeCommand seen; sampling from seed = episode id, lockstep", episode_id);
+      seed_ = episode_id, lockstep_ = true, continual_ = false;
+    } else {
+      seed_ = it->second.seed(), lockstep_ = it->second.mode() == msg::LOCKSTEP, continual_ = it->second.continual();
+    }
+    // Commands of finished episodes are no longer needed (bounded memory).
+    commands_by_episode_.erase(commands_by_episode_.begin(), commands_by_episode_.upper_bound(episode_id));
+    actor_.start_episode(seed_, continual_);
+    if (!continual_) adapter_version_ = 0;
+    spdlog::info("episode {}: seed {}, {}{}", episode_id, seed_, lockstep_ ? "lockstep" : "realtime",
+                 continual_ ? ", continual" : "");
+  }
+
+  // Applies the newest pending adapter if it is acceptable; returns whether one was applied.
+  bool apply_pending() {
+    std::optional<msg::LoraDelta> d;
+    {
+      std::lock_guard lock(mutex_);
+      d.swap(pending_);
+    }
+    if (!d) return false;
+    const std::string what = "LoraDelta version " + std::to_string(d->version()) + " of episode " +
+                             std::to_string(d->episode_id());
+    if (d->base_model_id() != actor_.base_model_id())
+      return bad_adapters_.count("base_model_id", what + " is for base model " + d->base_model_id() + ", this is " +
+                                                      actor_.base_model_id()), false;
+    if (!continual_ && d->episode_id() != episode_)
+      return bad_adapters_.count("other_episode", what + ": the current episode is " + std::to_string(episode_)), false;
+    if (d->version() <= adapter_version_)
+      return bad_adapters_.count("stale_version", what + ": the current adapter is version " +
+                                                      std::to_string(adapter_version_)), false;
+    try {
+      actor_.set_adapter(bridge::adapter_from_lora_delta(*d), what);
+    } catch (const std::exception& e) {
+      return bad_adapters_.count("adapter_layout", e.what()), false;
+    }
+    adapter_version_ = d->version();
+    ++adapters_applied_;
+    return true;
+  }
+
+  // Lockstep with a learner present: wait (bounded) until the adapter due at `step` is applied.
+  void wait_for_due_adapter(uint32_t step) {
+    if (!lockstep_ || deltas_.matched() == 0 || options_.update_interval <= 0) return;
+    const uint32_t due = step / static_cast<uint32_t>(options_.update_interval);
+    if (adapter_version_ >= due) return;
+    const auto deadline = Clock::now() + std::chrono::milliseconds(options_.adapter_wait_ms);
+    while (adapter_version_ < due && !shutdown_requested()) {
+      {
+        std::unique_lock lock(mutex_);
+        if (!pending_ && !arrived_.wait_until(lock, deadline, [this] { return pending_.has_value(); })) break;
+      }
+      apply_pending();
+    }
+    if (adapter_version_ < due && ++adapter_timeouts_ <= 5)
+      spdlog::warn("episode {} step {}: adapter version {} is due but not here after {} ms; acting with version {}",
+                   episode_, step, due, options_.adapter_wait_ms, adapter_version_);
+  }
+
+  void handle(const msg::Observation& obs, Clock::time_point received) {
+    const std::string where = "observation (episode " + std::to_string(obs.episode_id()) + ", step " +
+                              std::to_string(obs.step()) + ")";
+    const std::string reason = actor_.check(obs.pixels().data(), static_cast<int>(obs.width()),
+                                            static_cast<int>(obs.height()), obs.proprio().data(), options_.frame_w,
+                                            options_.frame_h);
+    if (!reason.empty()) return bad_observations_.count("bad_input", where + ": " + reason);
+    if (obs.episode_id() != episode_) {
+      start_episode(obs.episode_id());
+      const std::string text = obs.instruction().to_string();
+      const auto unknown = actor_.unknown_words(text);
+      if (!unknown.empty()) {
+        std::string words;
+        for (const auto& w : unknown) words += (words.empty() ? "" : ", ") + w;
+        spdlog::info("episode {}: instruction '{}' has words unseen in training: {}", episode_, text, words);
+      }
+    }
+    wait_for_due_adapter(obs.step());
+    const policy::ActResult r = actor_.act(obs.pixels().data(), static_cast<int>(obs.width()),
+                                           static_cast<int>(obs.height()), obs.proprio().data(),
+                                           obs.instruction().to_string(), obs.step());
+    msg::Action& a = actions_.sample();
+    a.episode_id(obs.episode_id());
+    a.step(obs.step());
+    for (int d = 0; d < policy::ActionTokenizer::kDims; ++d) {
+      a.tokens()[d] = static_cast<uint8_t>(r.tokens[d]);
+      a.action()[d] = r.action[d];
+    }
+    a.logp(r.logp);
+    a.adapter_version(adapter_version_);
+    a.latency_us(static_cast<uint32_t>(
+        std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - received).count()));
+    if (actions_.write(a)) ++actions_written_;
+  }
+
+  Options options_;
+  policy::Actor actor_;
+  dds::Participant participant_;
+  dds::Reader<msg::Observation> observations_;
+  dds::Reader<msg::EpisodeCommand> commands_;
+  dds::Writer<msg::Action> actions_;
+  std::mutex mutex_;
+  std::condition_variable arrived_;
+  std::optional<msg::LoraDelta> pending_;  // newest adapter received, not yet applied
+  dds::Reader<msg::LoraDelta> deltas_;     // last member: its callback uses the members above
+  std::map<uint64_t, msg::EpisodeCommand> commands_by_episode_;
+  uint64_t episode_ = ~0ull, seed_ = 0;
+  bool lockstep_ = true, continual_ = false;
+  uint32_t adapter_version_ = 0;
+  uint64_t actions_written_ = 0, adapters_applied_ = 0, adapter_timeouts_ = 0;
+  ReasonCounter bad_observations_{"observation"}, bad_adapters_{"adapter"};
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  init_logging("ttvla-inference");
+  Options o;
+  CLI::App app{"ttvla-inference: the compact VLA policy as a DDS participant"};
+  app.add_option("--weights", o.weights, "base weights (.safetensors)")->capture_default_str();
+  app.add_option("--temperature", o.actor.temperature, "sampling temperature")->capture_default_str()
+      ->check(CLI::PositiveNumber);
+  app.add_flag("--greedy", o.actor.greedy, "take the most likely bin instead of sampling");
+  app.add_option("--sampling-seed", o.actor.sampling_seed, "mixed with each episode's seed")->capture_default_str();
+  app.add_option("--lora-layers", o.lora_layers, "adapted layers (must match the learner)")->capture_default_str();
+  app.add_option("--lora-rank", o.actor.lora.config.rank, "LoRA rank")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--lora-alpha", o.actor.lora.config.alpha, "LoRA alpha")->capture_default_str();
+  app.add_option("--update-interval", o.update_interval, "K: the learner's steps per update (0: never wait)")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--adapter-wait-ms", o.adapter_wait_ms, "lockstep: longest wait for a due adapter")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--frame-size", o.frame_size, "expected camera frame WxH, or 'any'")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  install_shutdown_handlers();
+  try {
+    if (o.frame_size != "any" &&
+        (std::sscanf(o.frame_size.c_str(), "%dx%d", &o.frame_w, &o.frame_h) != 2 || o.frame_w <= 0 || o.frame_h <= 0))
+      throw std::invalid_argument("--frame-size '" + o.frame_size + "': expected WxH or 'any'");
+    o.actor.lora.layers.clear();
+    for (size_t pos = 0; pos < o.lora_layers.size();) {
+      const size_t end = std::min(o.lora_layers.find(',', pos), o.lora_layers.size());
+      o.actor.lora.layers.push_back(o.lora_layers.substr(pos, end - pos));
+      pos = end + 1;
+    }
+    policy::Actor actor(policy::CompactVla::load(o.weights), o.actor);
+    InferenceService(o, std::move(actor)).run();
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+    return 2;
+  }
+  return 0;
+}

@@ -1,0 +1,90 @@
+// Test support for system tests: a service executable as a child process (SIGTERM and reap on
+// destruction, output optionally to a log file the test can poll), and a DDS domain and partition
+// of the test's own so parallel tests never cross-talk.
+#pragma once
+
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "ttvla/dds/shm.h"
+
+extern char** environ;
+
+namespace ttvla::testing {
+
+class Service {
+ public:
+  // Runs build/bin/<name> with `args`; stdout and stderr go to `log_path` if not empty.
+  explicit Service(const std::string& name, std::vector<std::string> args = {}, std::string log_path = "")
+      : log_path_(std::move(log_path)) {
+    const std::string path = std::string(TTVLA_BINARY_DIR) + "/bin/" + name;
+    std::vector<char*> argv{const_cast<char*>(path.c_str())};
+    for (auto& a : args_ = std::move(args)) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    if (!log_path_.empty()) {
+      posix_spawn_file_actions_addopen(&actions, 1, log_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      posix_spawn_file_actions_adddup2(&actions, 1, 2);
+    }
+    EXPECT_EQ(posix_spawn(&pid_, path.c_str(), &actions, nullptr, argv.data(), environ), 0) << path;
+    posix_spawn_file_actions_destroy(&actions);
+  }
+  ~Service() {
+    if (pid_ <= 0) return;
+    kill(pid_, SIGTERM);
+    int status = 0;
+    for (int i = 0; i < 300 && waitpid(pid_, &status, WNOHANG) == 0; ++i)
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    if (waitpid(pid_, &status, WNOHANG) == 0) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, &status, 0);
+    }
+  }
+  Service(const Service&) = delete;
+  Service& operator=(const Service&) = delete;
+
+  std::string log() const {
+    std::ifstream in(log_path_);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  }
+  // Waits until the log contains `text` (the service logs as it goes); false on timeout.
+  bool wait_for_log(const std::string& text, std::chrono::milliseconds timeout) const {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (log().find(text) != std::string::npos) return true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  }
+
+ private:
+  pid_t pid_ = -1;
+  std::vector<std::string> args_;
+  std::string log_path_;
+};
+
+// Sets TTVLA_DOMAIN and TTVLA_PARTITION for this test process and its children; returns the domain.
+inline int isolate_dds(const std::string& partition_prefix) {
+  ttvla::dds::clean_shared_memory();
+  const char* base = std::getenv("TTVLA_DOMAIN_BASE");
+  const int domain = (base ? std::atoi(base) : 40) + 1 + static_cast<int>(getpid() % 50);
+  setenv("TTVLA_DOMAIN", std::to_string(domain).c_str(), 1);
+  setenv("TTVLA_PARTITION", (partition_prefix + "-" + std::to_string(getpid())).c_str(), 1);
+  return domain;
+}
+
+}  // namespace ttvla::testing

@@ -1,0 +1,138 @@
+// Behaviour cloning (BcTrainer): the loss falls, a resumed run equals the uninterrupted one, and
+// bad configurations are refused. A tiny model and synthetic data keep it fast.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "ttvla/policy/bc.h"
+
+using namespace ttvla;
+using namespace ttvla::policy;
+
+namespace {
+
+CompactVlaConfig tiny_config() {
+  CompactVlaConfig c;
+  c.image_w = 32;
+  c.image_h = 24;
+  c.channels = {8, 8, 8, 8};
+  c.embed_dim = 8;
+  c.hidden = 32;
+  c.tokenizer.buckets = 64;
+  return c;
+}
+
+// 6 episodes x 8 steps; the label's x follows the frame's brightness, so there is signal to learn.
+BcData synthetic_data() {
+  BcData d;
+  d.frame_w = 32, d.frame_h = 24;
+  d.instructions = {"put the carrot on the plate", "put the spoon in the bowl"};
+  Rng rng(5);
+  for (int e = 0; e < 6; ++e)
+    for (int t = 0; t < 8; ++t) {
+      const uint8_t level = static_cast<uint8_t>(30 * t);
+      for (int i = 0; i < 32 * 24 * 3; ++i) d.frames.push_back(static_cast<uint8_t>(level + rng.below(20)));
+      d.proprio.push_back({0.1f * t, 0, 0.2f, 1, 0, 0, 0, 0.04f});
+      d.labels.push_back({0.002f * t - 0.007f, 0.001f * e, -0.004f, 0, 0, 0.01f * (t % 3), t < 4 ? 1.0f : -1.0f});
+      d.instruction.push_back(e % 2);
+      d.episode.push_back(e);
+    }
+  return d;
+}
+
+BcConfig small_bc() {
+  BcConfig c;
+  c.epochs = 12;
+  c.batch = 8;
+  c.lr = 3e-3f;
+  c.warmup_steps = 2;
+  c.val_fraction = 0.2;
+  c.augmentation.max_shift_px = 1;
+  return c;
+}
+
+CompactVla fresh_model(uint64_t seed) {
+  CompactVla m(tiny_config());
+  Rng rng(seed);
+  m.init_base(rng);
+  return m;
+}
+
+}  // namespace
+
+TEST(BcTrainer, TrainingLossFallsAndValidationIsMeasured) {
+  const BcData data = synthetic_data();
+  CompactVla model = fresh_model(1);
+  BcTrainer trainer(data, model, small_bc());
+  EXPECT_EQ(trainer.val_samples(), 8u);  // one whole episode of 6 held out
+  EXPECT_EQ(trainer.train_samples(), 40u);
+  const double first = trainer.step().loss;
+  double last = 0;
+  while (trainer.step_index() < trainer.total_steps()) last = trainer.step().loss;
+  EXPECT_LT(last, 0.6 * first);
+  const BcMetrics val = trainer.validate();
+  EXPECT_TRUE(std::isfinite(val.loss));
+  EXPECT_GT(val.gripper_accuracy, 0.5);
+}
+
+TEST(BcTrainer, ResumedRunEqualsTheUninterruptedRun) {
+  const BcData data = synthetic_data();
+  BcConfig cfg = small_bc();
+  cfg.epochs = 2;
+  CompactVla straight = fresh_model(1);
+  BcTrainer a(data, straight, cfg);
+  while (a.step_index() < a.total_steps()) a.step();
+
+  const std::string ckpt = (std::filesystem::temp_directory_path() / "ttvla_bc_resume.safetensors").string();
+  {
+    CompactVla first_half = fresh_model(1);
+    BcTrainer b(data, first_half, cfg);
+    for (int i = 0; i < a.total_steps() / 2; ++i) b.step();
+    b.save_checkpoint(ckpt);
+  }
+  CompactVla resumed = fresh_model(99);  // other initial weights: the checkpoint must replace them
+  BcTrainer c(data, resumed, cfg);
+  c.resume(ckpt);
+  EXPECT_EQ(c.step_index(), a.total_steps() / 2);
+  while (c.step_index() < c.total_steps()) c.step();
+  EXPECT_EQ(resumed.base_model_id(), straight.base_model_id());
+  std::filesystem::remove(ckpt);
+  std::filesystem::remove(ckpt + ".optim");
+}
+
+TEST(BcTrainer, ResumeRefusesACheckpointOfAnotherSchedule) {
+  const BcData data = synthetic_data();
+  const std::string ckpt = (std::filesystem::temp_directory_path() / "ttvla_bc_other.safetensors").string();
+  CompactVla m = fresh_model(1);
+  BcTrainer(data, m, small_bc()).save_checkpoint(ckpt);
+  BcConfig other = small_bc();
+  other.epochs = 3;
+  CompactVla m2 = fresh_model(1);
+  BcTrainer t(data, m2, other);
+  EXPECT_THROW(t.resume(ckpt), std::invalid_argument);
+  std::filesystem::remove(ckpt);
+  std::filesystem::remove(ckpt + ".optim");
+}
+
+TEST(BcTrainer, RefusesEmptyDataAndBadConfigurations) {
+  CompactVla m = fresh_model(1);
+  EXPECT_THROW(BcTrainer(BcData{}, m, small_bc()), std::invalid_argument);
+  const BcData data = synthetic_data();
+  BcConfig bad = small_bc();
+  bad.threads = 16;  // more threads than samples per batch
+  EXPECT_THROW(BcTrainer(data, m, bad), std::invalid_argument);
+  bad = small_bc();
+  bad.val_fraction = 0.7;
+  EXPECT_THROW(BcTrainer(data, m, bad), std::invalid_argument);
+}
+
+TEST(BcTrainer, FitsTheActionTokenizerOnTrainingLabels) {
+  const BcData data = synthetic_data();
+  CompactVla m = fresh_model(1);
+  BcTrainer t(data, m, small_bc());
+  // x labels span [-0.007, 0.007]: the 1st/99th percentiles sit just inside.
+  EXPECT_LT(m.actions.low()[0], -0.006f);
+  EXPECT_GT(m.actions.high()[0], 0.006f);
+  EXPECT_TRUE(m.tokenizer.unknown_words("put the carrot on the plate").empty());
+  EXPECT_FALSE(m.tokenizer.unknown_words("put the zucchini on the plate").empty());
+}
