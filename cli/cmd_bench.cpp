@@ -28,9 +28,6 @@
 #include "ttvla/sim/env.h"
 
 namespace ttvla::cli {
-namespace {
-
-using Clock = std::chrono::steady_clock;
 
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -41,11 +38,17 @@ double percentile(std::vector<double> v, double q) {
   return v[lo] + (v[hi] - v[lo]) * (pos - lo);
 }
 
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+
 struct BenchOptions {
   CellFiles files;
   std::string what;
   std::string json_path;
   int episodes = 3;
+  int iterations = 200;
 };
 
 double measure_frame_memcpy_us() {
@@ -181,12 +184,18 @@ void run_bench_sim(const BenchOptions& o) {
 
 void add_bench_command(CLI::App& app) {
   auto opts = std::make_shared<BenchOptions>();
-  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim)");
+  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim, policy)");
   opts->files.add_options(cmd);
-  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim"}));
+  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim", "policy"}));
   cmd->add_option("--json", opts->json_path, "also write the figures to this JSON file");
   cmd->add_option("--episodes", opts->episodes, "expert episodes per measurement")->capture_default_str();
-  cmd->callback([opts] { run_bench_sim(*opts); });
+  cmd->add_option("--iterations", opts->iterations, "policy: timed iterations per figure")->capture_default_str();
+  cmd->callback([opts] {
+    if (opts->what == "policy")
+      run_bench_policy(opts->json_path, opts->iterations);
+    else
+      run_bench_sim(*opts);
+  });
 }
 
 }  // namespace ttvla::cli

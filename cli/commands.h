@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdio>
 #include <string>
+#include <vector>
 
 #include "ttvla/sim/catalog.h"
 #include "ttvla/sim/task_suite.h"
@@ -29,6 +30,10 @@ void add_bench_command(CLI::App& app);
 void add_up_command(CLI::App& app);
 void add_verify_reference_command(CLI::App& app);
 void add_train_command(CLI::App& app, int argc, char** argv);
+void run_bench_policy(const std::string& json_path, int iterations);
+
+// The q-quantile (0..1) of `v` with linear interpolation; 0 for an empty vector.
+double percentile(std::vector<double> v, double q);
 
 // A one-line progress bar with rate and ETA on stderr (redrawn in place).
 class ProgressBar {

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs every Debian 12 package ttvla needs to build, test and run. Idempotent; run as root
 # (or with sudo available). Used by the README's commands, .ci/run and deploy/Dockerfile.
+#   --bench  also the PyTorch peer of `ttvla bench policy` (python3-torch with OpenBLAS; ~1 GB).
 set -euo pipefail
 
 PACKAGES=(
@@ -14,6 +15,13 @@ PACKAGES=(
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
 )
+
+for arg in "$@"; do
+  case "$arg" in
+    --bench) PACKAGES+=(python3-torch libopenblas0-pthread) ;;
+    *) echo "install-deps: unknown option '$arg' (known: --bench)" >&2; exit 2 ;;
+  esac
+done
 
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
