@@ -41,6 +41,9 @@ struct EvalOptions {
   std::string weights = policy::default_model_path();
   float temperature = 1.0f;
   bool greedy = false;
+  // --arms ttvla
+  std::string estimator = "oracle";
+  int update_interval = 8;
 };
 
 struct EpisodeRecord {
@@ -48,6 +51,7 @@ struct EpisodeRecord {
   uint64_t seed = 0, episode_id = 0;
   bool success = false, finished = false;
   double wall_s = 0;
+  std::vector<float> progress;  // p_t per step from the reward service (-1 where none came)
 };
 
 void write_results(const EvalOptions& o, const std::vector<std::string>& tasks, const std::vector<std::string>& arms,
@@ -122,10 +126,12 @@ void run_eval(const EvalOptions& o) {
   if (o.trials <= 0) throw std::invalid_argument("--trials must be > 0");
   if (o.out.empty()) throw std::invalid_argument("--out is required");
   const std::vector<std::string> arms = split(o.arms, ',');
-  for (const auto& arm : arms)
-    if (arm != "baseline")
-      throw std::invalid_argument("--arms: '" + arm + "' is not available with --policy " + o.policy +
-                                  " (the expert does not adapt; use baseline)");
+  for (const auto& arm : arms) {
+    if (arm != "baseline" && arm != "ttvla")
+      throw std::invalid_argument("--arms: unknown arm '" + arm + "' (known: baseline, ttvla)");
+    if (arm == "ttvla" && o.policy != "vla")
+      throw std::invalid_argument("--arms ttvla needs --policy vla (the expert does not adapt)");
+  }
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
   std::filesystem::create_directories(o.out + "/logs");
@@ -147,6 +153,7 @@ void run_eval(const EvalOptions& o) {
   } else {
     std::vector<std::string> args = {"--weights", o.weights, "--temperature", std::to_string(o.temperature)};
     if (o.greedy) args.push_back("--greedy");
+    args.insert(args.end(), {"--update-interval", std::to_string(o.update_interval)});
     services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-inference", args,
                                                       o.out + "/logs/ttvla-inference.log"));
   }
@@ -154,10 +161,25 @@ void run_eval(const EvalOptions& o) {
   dds::Participant participant({.name = "ttvla-eval", .domain_id = static_cast<uint32_t>(domain)});
   dds::Writer<msg::EpisodeCommand> commands(participant);
   dds::Reader<msg::EpisodeStatus> statuses(participant);
+  dds::Reader<msg::Progress> progress(participant);  // shows that a reward service is on the graph
+  std::vector<std::unique_ptr<ChildProcess>>* arm_services_now = nullptr;
   auto check_services = [&] {
-    for (auto& s : services)
-      if (!s->running())
-        throw std::runtime_error(s->name() + " " + s->exit_description() + " (log: " + s->log_path() + ")");
+    for (auto* group : {&services, arm_services_now})
+      if (group)
+        for (auto& s : *group)
+          if (!s->running())
+            throw std::runtime_error(s->name() + " " + s->exit_description() + " (log: " + s->log_path() + ")");
+  };
+  // The TT-VLA arm starts once the learner reads commands (sim + inference + learner) and the
+  // reward service publishes progress.
+  auto wait_for_arm_services = [&](std::vector<std::unique_ptr<ChildProcess>>& group) {
+    arm_services_now = &group;
+    const auto deadline = Clock::now() + std::chrono::seconds(30);
+    while (!(commands.matched() >= 3 && progress.matched() >= 1 && group.back()->log_contains("ready on domain"))) {
+      check_services();
+      if (Clock::now() > deadline) throw std::runtime_error("the learner and reward services did not join within 30 s");
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
   };
   const auto discovery_deadline = Clock::now() + std::chrono::seconds(30);
   while (!(commands.matched() >= 1 && statuses.matched() >= 1)) {
@@ -175,8 +197,20 @@ void run_eval(const EvalOptions& o) {
   const uint64_t id_base = static_cast<uint64_t>(std::time(nullptr)) << 20;
   uint64_t next_id = id_base + 1;
   int successes = 0;
-  for (const auto& task : tasks)
-    for (const auto& arm : arms)
+  for (const auto& arm : arms) {
+    // The TT-VLA arm adds the reward and learner participants for its episodes only: while no
+    // learner is on the graph, the inference service never waits for or receives adapters.
+    std::vector<std::unique_ptr<ChildProcess>> arm_services;
+    if (arm == "ttvla") {
+      arm_services.push_back(std::make_unique<ChildProcess>(
+          bin + "/ttvla-reward", std::vector<std::string>{"--estimator", o.estimator}, o.out + "/logs/ttvla-reward.log"));
+      arm_services.push_back(std::make_unique<ChildProcess>(
+          bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
+                                                           std::to_string(o.update_interval)},
+          o.out + "/logs/ttvla-learner.log"));
+      wait_for_arm_services(arm_services);
+    }
+    for (const auto& task : tasks)
       for (int trial = 0; trial < o.trials; ++trial) {
         if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
         EpisodeRecord rec{task, arm, o.policy, "", o.seed + static_cast<uint64_t>(trial), next_id++};
@@ -190,6 +224,9 @@ void run_eval(const EvalOptions& o) {
         c.continual(false);
         c.kind(msg::START);
         const auto started = Clock::now();
+        msg::Progress drained;
+        while (progress.try_take(drained)) {
+        }
         if (!commands.write(c)) throw std::runtime_error("could not publish the episode command");
         msg::EpisodeStatus s;
         bool done = false;
@@ -199,7 +236,12 @@ void run_eval(const EvalOptions& o) {
             rec.reason = "no final status within " + std::to_string(o.episode_timeout_s) + " s";
             break;
           }
-          if (!statuses.take(s, std::chrono::milliseconds(200))) continue;
+          while (progress.try_take(drained))
+            if (drained.episode_id() == rec.episode_id) {
+              if (rec.progress.size() <= drained.step()) rec.progress.resize(drained.step() + 1, -1.0f);
+              rec.progress[drained.step()] = drained.progress();
+            }
+          if (!statuses.take(s, std::chrono::milliseconds(20))) continue;
           if (s.episode_id() != rec.episode_id) continue;
           if (s.state() == msg::FINISHED || s.state() == msg::FAILED) {
             rec.finished = s.state() == msg::FINISHED;
@@ -214,12 +256,15 @@ void run_eval(const EvalOptions& o) {
         episodes_log << nlohmann::json{{"task", rec.task}, {"arm", rec.arm}, {"policy", rec.policy},
                                        {"seed", rec.seed}, {"episode_id", rec.episode_id},
                                        {"finished", rec.finished}, {"success", rec.success},
-                                       {"reason", rec.reason}, {"wall_s", rec.wall_s}}
+                                       {"reason", rec.reason}, {"wall_s", rec.wall_s},
+                                       {"progress", rec.progress}}
                             .dump()
                      << std::endl;
         bar.update(static_cast<int>(records.size()),
-                   task + "  success " + std::to_string(100 * successes / static_cast<int>(records.size())) + "%");
+                   arm + " " + task + "  success " + std::to_string(100 * successes / static_cast<int>(records.size())) + "%");
       }
+    arm_services_now = nullptr;
+  }
   write_results(o, tasks, arms, records);
   print_table(tasks, arms, records);
   std::printf("\nwrote %s/results.json (%zu episodes)\n", o.out.c_str(), records.size());
@@ -232,6 +277,10 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--weights", o.weights, "--policy vla: base weights")->capture_default_str();
   cmd->add_option("--temperature", o.temperature, "--policy vla: sampling temperature")->capture_default_str();
   cmd->add_flag("--greedy", o.greedy, "--policy vla: argmax actions instead of sampling");
+  cmd->add_option("--estimator", o.estimator, "--arms ttvla: progress estimator of the reward service")
+      ->check(CLI::IsMember({"oracle"}))->capture_default_str();
+  cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
+      ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();
   cmd->add_option("--trials", o.trials, "episodes per task and arm")->capture_default_str();
   cmd->add_option("--seed", o.seed, "seed of the first trial (trial i uses seed + i)")->capture_default_str();

@@ -9,6 +9,8 @@
 
 #include <cstring>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
 #include <thread>
 
@@ -21,6 +23,8 @@ ChildProcess::ChildProcess(const std::string& program, const std::vector<std::st
     : name_(std::filesystem::path(program).filename().string()), log_path_(log_path) {
   if (access(program.c_str(), X_OK) != 0)
     throw std::runtime_error("cannot start " + program + ": not an executable (build it, or set TTVLA_BIN_DIR)");
+  std::error_code ec;
+  log_start_ = std::filesystem::exists(log_path, ec) ? std::filesystem::file_size(log_path, ec) : 0;
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
@@ -35,6 +39,14 @@ ChildProcess::ChildProcess(const std::string& program, const std::vector<std::st
 }
 
 ChildProcess::~ChildProcess() { stop(); }
+
+bool ChildProcess::log_contains(const std::string& text) const {
+  std::ifstream in(log_path_);
+  in.seekg(static_cast<std::streamoff>(log_start_));
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str().find(text) != std::string::npos;
+}
 
 bool ChildProcess::running() {
   if (exited_ || pid_ <= 0) return false;

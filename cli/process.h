@@ -6,6 +6,7 @@
 #include <sys/types.h>
 
 #include <chrono>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,8 @@ class ChildProcess {
   // False once the process has exited (its status is kept for exit_description()).
   bool running();
   std::string exit_description() const;
+  // Whether what this process wrote to its log (since it started) contains `text`.
+  bool log_contains(const std::string& text) const;
   // SIGTERM, wait up to `grace`, then SIGKILL.
   void stop(std::chrono::milliseconds grace = std::chrono::milliseconds(3000));
 
@@ -33,6 +36,7 @@ class ChildProcess {
   int status_ = 0;
   bool exited_ = false;
   std::string name_, log_path_;
+  uintmax_t log_start_ = 0;  // the log's size when the process started (logs are appended to)
 };
 
 // Folder of the ttvla executables: $TTVLA_BIN_DIR, else the folder of the running `ttvla`.

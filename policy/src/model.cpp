@@ -164,6 +164,16 @@ void CompactVla::fit_proprio(const std::vector<std::vector<float>>& proprio) {
   }
 }
 
+std::vector<std::string> parse_layer_list(const std::string& csv) {
+  std::vector<std::string> names;
+  for (size_t pos = 0; pos < csv.size();) {
+    const size_t end = std::min(csv.find(',', pos), csv.size());
+    if (end > pos) names.push_back(csv.substr(pos, end - pos));
+    pos = end + 1;
+  }
+  return names;
+}
+
 const std::vector<std::string>& CompactVla::layer_names() {
   static const std::vector<std::string> names = {"conv1", "conv2", "film1", "conv3", "film2",
                                                  "conv4", "film3", "fc1",   "fc2",   "head"};
@@ -635,13 +645,7 @@ void CompactVla::import_adapter(const Safetensors& adapter, const std::string& s
     throw std::invalid_argument(source + ": not a ttvla.lora.v1 adapter");
   const std::string id = metadata(adapter, "base_model_id", source);
   if (id != base_model_id()) throw std::invalid_argument(source + ": adapter is for base model " + id + ", this is " + base_model_id());
-  std::vector<std::string> names;
-  const std::string list = metadata(adapter, "layers", source);
-  for (size_t pos = 0; pos < list.size();) {
-    const size_t end = std::min(list.find(',', pos), list.size());
-    names.push_back(list.substr(pos, end - pos));
-    pos = end + 1;
-  }
+  const std::vector<std::string> names = parse_layer_list(metadata(adapter, "layers", source));
   LoraConfig cfg;
   if (!names.empty()) {
     try {

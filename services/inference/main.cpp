@@ -121,9 +121,10 @@ class InferenceService {
     episode_ = episode_id;
     if (it == commands_by_episode_.end()) {
       spdlog::warn("episode {}: no EpisodeCommand seen; sampling from seed = episode id, lockstep", episode_id);
-      seed_ = episode_id, lockstep_ = true, continual_ = false;
+      seed_ = episode_id, lockstep_ = true, continual_ = false, horizon_ = 0;
     } else {
       seed_ = it->second.seed(), lockstep_ = it->second.mode() == msg::LOCKSTEP, continual_ = it->second.continual();
+      horizon_ = it->second.horizon_steps();
     }
     // Commands of finished episodes are no longer needed (bounded memory).
     commands_by_episode_.erase(commands_by_episode_.begin(), commands_by_episode_.upper_bound(episode_id));
@@ -196,6 +197,8 @@ class InferenceService {
         spdlog::info("episode {}: instruction '{}' has words unseen in training: {}", episode_, text, words);
       }
     }
+    // The final observation (step = horizon) is for the reward service: no action follows it.
+    if (horizon_ > 0 && obs.step() >= horizon_) return;
     wait_for_due_adapter(obs.step());
     const policy::ActResult r = actor_.act(obs.pixels().data(), static_cast<int>(obs.width()),
                                            static_cast<int>(obs.height()), obs.proprio().data(),
@@ -227,6 +230,7 @@ class InferenceService {
   std::map<uint64_t, msg::EpisodeCommand> commands_by_episode_;
   uint64_t episode_ = ~0ull, seed_ = 0;
   bool lockstep_ = true, continual_ = false;
+  uint32_t horizon_ = 0;  // of the current episode; 0 when its command was not seen
   uint32_t adapter_version_ = 0;
   uint64_t actions_written_ = 0, adapters_applied_ = 0, adapter_timeouts_ = 0;
   ReasonCounter bad_observations_{"observation"}, bad_adapters_{"adapter"};
@@ -257,12 +261,7 @@ int main(int argc, char** argv) {
     if (o.frame_size != "any" &&
         (std::sscanf(o.frame_size.c_str(), "%dx%d", &o.frame_w, &o.frame_h) != 2 || o.frame_w <= 0 || o.frame_h <= 0))
       throw std::invalid_argument("--frame-size '" + o.frame_size + "': expected WxH or 'any'");
-    o.actor.lora.layers.clear();
-    for (size_t pos = 0; pos < o.lora_layers.size();) {
-      const size_t end = std::min(o.lora_layers.find(',', pos), o.lora_layers.size());
-      o.actor.lora.layers.push_back(o.lora_layers.substr(pos, end - pos));
-      pos = end + 1;
-    }
+    o.actor.lora.layers = policy::parse_layer_list(o.lora_layers);
     policy::Actor actor(policy::CompactVla::load(o.weights), o.actor);
     InferenceService(o, std::move(actor)).run();
   } catch (const std::exception& e) {

@@ -115,6 +115,7 @@ void Env::reset(const EpisodeSetup& setup) {
                        ? -1
                        : catalog_index(catalog_.overlay_textures, setup.overlay_texture_id, "overlay texture");
   physics_->settle(options_.settle_substeps);
+  progress_.reset(*physics_);
   render_frame();
 }
 

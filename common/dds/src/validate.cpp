@@ -276,6 +276,9 @@ std::optional<Rejection> validate(const msg::SimState& s) {
   if (s.gripper_opening_m() < -1e-3 || s.gripper_opening_m() > 1.0)
     return reject(reason::kOutOfRange, "gripper_opening_m = " + std::to_string(s.gripper_opening_m()) +
                                            ", expected [0, 1] m");
+  if (auto r = check_finite("staged_progress", s.staged_progress())) return r;
+  if (s.staged_progress() < 0.0f || s.staged_progress() > 1.0f)
+    return reject(reason::kOutOfRange, "staged_progress = " + std::to_string(s.staged_progress()) + ", expected [0, 1]");
   if (auto r = check_bodies("objects", s.objects(), msg::MAX_SIM_OBJECTS)) return r;
   return check_bodies("receptacles", s.receptacles(), msg::MAX_SIM_RECEPTACLES);
 }

@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "ttvla/dds/validate.h"
+#include "ttvla/policy/model.h"
 
 namespace ttvla::bridge {
 
@@ -16,13 +17,10 @@ void fill_lora_delta(const policy::Safetensors& adapter, uint32_t version, uint6
   out.version(version);
   out.episode_id(episode_id);
   out.after_step(after_step);
-  const std::string& layers = adapter.metadata.at("layers");
+  const std::vector<std::string> layers = policy::parse_layer_list(adapter.metadata.at("layers"));
   const float alpha = layers.empty() ? 0.0f : std::stof(adapter.metadata.at("lora_alpha"));
   out.tensors().clear();
-  for (size_t pos = 0; pos < layers.size();) {
-    const size_t end = std::min(layers.find(',', pos), layers.size());
-    const std::string name = layers.substr(pos, end - pos);
-    pos = end + 1;
+  for (const std::string& name : layers) {
     const policy::Tensor& a = adapter.tensors.at(name + ".lora_A");
     const policy::Tensor& b = adapter.tensors.at(name + ".lora_B");
     msg::LoraTensor t;

@@ -38,6 +38,7 @@ void fill_sim_state(const sim::Env& env, uint64_t episode_id, uint32_t step, uin
   s.gripper_opening_m(physics.gripper_opening_m());
   s.gripper_closed(physics.gripper_close_commanded());
   s.object_grasped(physics.object_grasped(0));
+  s.staged_progress(static_cast<float>(env.staged_progress()));
   s.objects().resize(physics.object_count());
   for (int i = 0; i < physics.object_count(); ++i) {
     msg::BodyState& b = s.objects()[i];

@@ -40,6 +40,9 @@ struct CompactVlaConfig {
   static CompactVlaConfig from_json(const std::string& json, const std::string& source);
 };
 
+// "fc1,fc2,head" -> {"fc1", "fc2", "head"} (command lines and metadata name layer lists so).
+std::vector<std::string> parse_layer_list(const std::string& csv);
+
 struct LoraTargets {
   std::vector<std::string> layers = {"fc1", "fc2", "head"};
   LoraConfig config;  // r = 32, alpha = 16

@@ -14,6 +14,7 @@
 #include "ttvla/sim/catalog.h"
 #include "ttvla/sim/expert.h"
 #include "ttvla/sim/physics.h"
+#include "ttvla/sim/progress.h"
 #include "ttvla/sim/renderer.h"
 #include "ttvla/sim/task_suite.h"
 
@@ -70,6 +71,8 @@ class Env {
   const StepTiming& last_timing() const { return timing_; }
 
   SuccessCheck check_success() const;
+  // Staged progress of the task in [0, 1] (progress.h): privileged, the oracle's estimate.
+  double staged_progress() const { return progress_(*physics_); }
   ExpertInput expert_input() const;
   const PhysicsWorld& physics() const { return *physics_; }
   const Catalog& catalog() const { return catalog_; }
@@ -106,6 +109,7 @@ class Env {
   int overlay_index_ = -1;
   int step_index_ = 0;
   Rng overlay_rng_{0};
+  StagedProgress progress_;
 
   StepTiming timing_;
   std::vector<Drawable> drawables_;

@@ -1,0 +1,84 @@
+// TestTimeLearner: TT-VLA's learning side of one policy, as a plain library (no DDS): the join of
+// observations, actions and progress into transitions, one value-free PPO update per K
+// transitions on the LoRA adapter, and the per-episode reset. ttvla-learner wires it to topics;
+// the in-process loop and the replay tests drive it directly.
+//
+// Versions: the adapter after the v-th update of an episode is version v (after_step = the last
+// step it learned from); version 0 is the base adapter (B = 0). Per-episode reset returns the
+// adapter to version 0 with the same initial A (seeded), and zeroes the optimiser; continual mode
+// keeps both, and versions keep counting.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "ttvla/learner/ppo_update.h"
+#include "ttvla/learner/transition_buffer.h"
+#include "ttvla/learner/vla_model.h"
+#include "ttvla/policy/model.h"
+
+namespace ttvla::learner {
+
+struct TestTimeLearnerConfig {
+  TransitionBufferConfig buffer;  // batch_size = K (8)
+  PpoUpdateConfig ppo;            // eps 0.2, one epoch, AdamW lr 1e-4, clip 10
+  policy::LoraTargets lora;       // must match the inference service's (fc1, fc2, head; r 32, alpha 16)
+  uint64_t lora_seed = 0;         // draws the initial A
+};
+
+struct AdapterUpdate {
+  uint32_t version = 0;
+  uint64_t episode_id = 0;
+  uint32_t after_step = 0;
+  PpoUpdateStats stats;          // stats.applied false: the step was undone (the adapter is unchanged)
+  policy::Safetensors adapter;   // export_adapter() after the update (always finite)
+};
+
+class TestTimeLearner {
+ public:
+  // `base` must come without an adapter. Throws std::invalid_argument on a bad configuration.
+  TestTimeLearner(policy::CompactVla base, const TestTimeLearnerConfig& config);
+  TestTimeLearner(const TestTimeLearner&) = delete;
+  TestTimeLearner& operator=(const TestTimeLearner&) = delete;
+
+  const std::string& base_model_id() const { return base_model_id_; }
+  const TestTimeLearnerConfig& config() const { return config_; }
+  const policy::CompactVla& model() const { return model_; }
+
+  // Starts an episode (the current one ends). Unless continual, back to the base adapter.
+  void begin_episode(uint64_t episode_id, uint32_t horizon, bool continual);
+  void end_episode();
+  std::optional<uint64_t> episode() const { return buffer_.episode(); }
+  bool is_old_episode(uint64_t episode_id) const { return buffer_.is_old_episode(episode_id); }
+
+  // Why this observation cannot be used ("" if it can): see CompactVla::check_input.
+  std::string check_observation(const policy::VlaInput& input) const;
+  // Runs the vision trunk once (O(1) per frame) and offers the observation to the join. The input
+  // must pass check_observation.
+  Verdict add_observation(uint64_t episode_id, uint32_t step, const policy::VlaInput& input);
+  Verdict add_action(const ActionPart& part) { return buffer_.add(part); }
+  Verdict add_progress(const ProgressPart& part) { return buffer_.add(part); }
+
+  // Runs one PPO update per K ready transitions and appends the resulting adapters to `out`.
+  void update(std::vector<AdapterUpdate>& out);
+
+  uint32_t version() const { return version_; }
+  const TransitionBufferStats& buffer_stats() const { return buffer_.stats(); }
+  uint64_t updates_undone() const { return updates_undone_; }
+
+ private:
+  policy::CompactVla model_;
+  TestTimeLearnerConfig config_;
+  std::string base_model_id_;
+  policy::Safetensors initial_adapter_;
+  TransitionBuffer buffer_;
+  VlaPpoModel ppo_model_;
+  PpoUpdater updater_;
+  std::vector<Transition> batch_;
+  uint32_t version_ = 0;
+  uint64_t updates_undone_ = 0;
+};
+
+}  // namespace ttvla::learner

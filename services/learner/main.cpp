@@ -1,0 +1,220 @@
+// ttvla-learner: TT-VLA's learner as a DDS participant. It joins Observation, Action and Progress
+// by (episode, step) in learner::TestTimeLearner, runs one value-free PPO update on the LoRA
+// adapter per K transitions, and publishes each adapter on ttvla/lora_delta (sealed; version v
+// after v updates of the episode, after_step = the last step learned from). Episodes begin with
+// their first message and reset the adapter unless the EpisodeCommand says continual; an episode
+// ends when the next one begins (not at the sim's final status, which can overtake the last
+// action and progress on their topics). Invalid or misplaced messages are counted by reason.
+#include <CLI/CLI.hpp>
+
+#include <chrono>
+#include <map>
+#include <thread>
+
+#include "ttvla/bridge/lora_messages.h"
+#include "ttvla/common/log.h"
+#include "ttvla/common/shutdown.h"
+#include "ttvla/dds/endpoint.h"
+#include "ttvla/learner/test_time_learner.h"
+#include "ttvla/policy/actor.h"
+
+namespace {
+
+using namespace ttvla;
+
+struct Options {
+  std::string weights = policy::default_model_path();
+  learner::TestTimeLearnerConfig learner;
+  std::string lora_layers = "fc1,fc2,head";
+  std::string advantage = "progress";
+};
+
+class LearnerService {
+ public:
+  LearnerService(const Options& o, policy::CompactVla base)
+      : options_(o),
+        learner_(std::move(base), o.learner),
+        participant_({.name = "ttvla-learner"}),
+        observations_(participant_),
+        actions_(participant_),
+        progress_(participant_),
+        commands_(participant_),
+        deltas_(participant_) {}
+
+  void run() {
+    // Ready once the whole loop is on the graph: a sim (observations), an inference service
+    // (actions, and a reader of adapters) and a reward service (progress). An episode that
+    // started earlier would have lost its first steps here. `ttvla eval` waits for this line.
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (!shutdown_requested() && std::chrono::steady_clock::now() < deadline &&
+           !(observations_.matched() && actions_.matched() && progress_.matched() && deltas_.matched()))
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    spdlog::info("ready on domain {}: base model {}, K {}, lr {}, eps {}, advantage {}, LoRA {} (r {}, alpha {})",
+                 participant_.domain_id(), learner_.base_model_id(), options_.learner.buffer.batch_size,
+                 options_.learner.ppo.adam.lr, options_.learner.ppo.clip_eps, options_.advantage, options_.lora_layers,
+                 options_.learner.lora.config.rank, options_.learner.lora.config.alpha);
+    while (!shutdown_requested()) {
+      bool busy = false;
+      msg::EpisodeCommand c;
+      while (commands_.try_take(c))
+        if (c.kind() == msg::START) commands_by_episode_[c.episode_id()] = c;
+      while (observations_.try_take(obs_)) busy = true, on_observation(obs_);
+      msg::Action a;
+      while (actions_.try_take(a)) busy = true, on_action(a);
+      msg::Progress p;
+      while (progress_.try_take(p)) busy = true, on_progress(p);
+      publish_updates();
+      // Nothing came: wait a little for the next frame (the other topics are polled at least
+      // every millisecond, which bounds the added latency of an update).
+      if (!busy && observations_.take(obs_, std::chrono::milliseconds(1))) on_observation(obs_);
+    }
+    if (learner_.episode()) finish_episode();
+    spdlog::info("shutting down: {} adapters published in {} episodes; rejected: {}", published_, episodes_,
+                 rejects_summary());
+  }
+
+ private:
+  // Begins `episode` if it is new here (its command gives horizon and continual); false if old.
+  bool ensure_episode(uint64_t episode) {
+    if (learner_.episode() == episode) return true;
+    if (learner_.is_old_episode(episode)) return false;
+    if (learner_.episode()) finish_episode();
+    uint32_t horizon = 0;
+    bool continual = false;
+    auto it = commands_by_episode_.find(episode);
+    if (it != commands_by_episode_.end()) horizon = it->second.horizon_steps(), continual = it->second.continual();
+    commands_by_episode_.erase(commands_by_episode_.begin(), commands_by_episode_.upper_bound(episode));
+    learner_.begin_episode(episode, horizon, continual);
+    ++episodes_;
+    rewards_ = 0, updates_ = 0, undone_at_start_ = learner_.updates_undone();
+    return true;
+  }
+
+  void finish_episode() {
+    const auto& st = learner_.buffer_stats();
+    spdlog::info("episode {}: {} updates (undone {}), sum of advantages {:.3f}; joined {} transitions, gaps {}",
+                 *learner_.episode(), updates_, learner_.updates_undone() - undone_at_start_, rewards_,
+                 st.transitions_joined, st.gaps);
+    learner_.end_episode();
+  }
+
+  void count(learner::Verdict v, const char* what, uint64_t episode, uint32_t step) {
+    if (v == learner::Verdict::accepted) return;
+    const std::string key = std::string(what) + ":" + learner::verdict_name(v);
+    if (++rejects_[key] <= 5)
+      spdlog::warn("{} (episode {}, step {}) not used: {}", what, episode, step, learner::verdict_name(v));
+  }
+
+  void on_observation(const msg::Observation& o) {
+    const std::vector<int32_t>& tokens = instruction_tokens(o.instruction().to_string());
+    const policy::VlaInput in{o.pixels().data(), static_cast<int>(o.width()), static_cast<int>(o.height()),
+                              o.proprio().data(), &tokens};
+    const std::string why = learner_.check_observation(in);
+    if (!why.empty()) {
+      if (++rejects_["observation:bad_input"] <= 5)
+        spdlog::warn("observation (episode {}, step {}) rejected: {}", o.episode_id(), o.step(), why);
+      return;
+    }
+    if (!ensure_episode(o.episode_id())) return count(learner::Verdict::old_episode, "observation", o.episode_id(), o.step());
+    count(learner_.add_observation(o.episode_id(), o.step(), in), "observation", o.episode_id(), o.step());
+  }
+
+  void on_action(const msg::Action& a) {
+    if (!ensure_episode(a.episode_id())) return count(learner::Verdict::old_episode, "action", a.episode_id(), a.step());
+    learner::ActionPart part{a.episode_id(), a.step(), std::vector<uint8_t>(a.tokens().begin(), a.tokens().end()),
+                             a.logp(), a.adapter_version()};
+    count(learner_.add_action(part), "action", a.episode_id(), a.step());
+  }
+
+  void on_progress(const msg::Progress& p) {
+    if (!ensure_episode(p.episode_id())) return count(learner::Verdict::old_episode, "progress", p.episode_id(), p.step());
+    count(learner_.add_progress({p.episode_id(), p.step(), p.progress()}), "progress", p.episode_id(), p.step());
+  }
+
+  void publish_updates() {
+    updates_out_.clear();
+    learner_.update(updates_out_);
+    for (const learner::AdapterUpdate& u : updates_out_) {
+      ++updates_;
+      for (Eigen::Index i = 0; i < u.stats.advantage.size(); ++i) rewards_ += u.stats.advantage[i];
+      if (!u.stats.applied && ++rejects_["update:undone"] <= 5)
+        spdlog::warn("episode {}: update {} undone ({}); republishing the previous adapter", u.episode_id, u.version,
+                     u.stats.skipped);
+      msg::LoraDelta& d = delta_;
+      bridge::fill_lora_delta(u.adapter, u.version, u.episode_id, u.after_step, d);
+      if (deltas_.write(d)) ++published_;
+    }
+  }
+
+  const std::vector<int32_t>& instruction_tokens(const std::string& text) {
+    if (text != cached_text_ || cached_tokens_.empty()) {
+      cached_text_ = text;
+      learner_.model().tokenizer.encode(text, cached_tokens_);
+    }
+    return cached_tokens_;
+  }
+
+  std::string rejects_summary() const {
+    std::string s;
+    for (const auto& [k, v] : rejects_) s += (s.empty() ? "" : ", ") + k + " " + std::to_string(v);
+    s += (s.empty() ? "" : ", ") + std::string("transport ") +
+         std::to_string(observations_.reject_count() + actions_.reject_count() + progress_.reject_count());
+    return s;
+  }
+
+  Options options_;
+  learner::TestTimeLearner learner_;
+  dds::Participant participant_;
+  dds::Reader<msg::Observation> observations_;
+  dds::Reader<msg::Action> actions_;
+  dds::Reader<msg::Progress> progress_;
+  dds::Reader<msg::EpisodeCommand> commands_;
+  dds::Writer<msg::LoraDelta> deltas_;
+  msg::Observation obs_;
+  msg::LoraDelta delta_;
+  std::vector<learner::AdapterUpdate> updates_out_;
+  std::map<uint64_t, msg::EpisodeCommand> commands_by_episode_;
+  std::map<std::string, uint64_t> rejects_;
+  std::string cached_text_;
+  std::vector<int32_t> cached_tokens_;
+  uint64_t published_ = 0, episodes_ = 0, updates_ = 0, undone_at_start_ = 0;
+  double rewards_ = 0;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  init_logging("ttvla-learner");
+  Options o;
+  auto& L = o.learner;
+  int k = 8;
+  CLI::App app{"ttvla-learner: test-time PPO on the policy's LoRA adapter, as a DDS participant"};
+  app.add_option("--weights", o.weights, "base weights (.safetensors), the inference service's")->capture_default_str();
+  app.add_option("--update-interval", k, "K: transitions per update")->capture_default_str()->check(CLI::Range(1, 1024));
+  app.add_option("--lr", L.ppo.adam.lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--clip-eps", L.ppo.clip_eps, "PPO ratio clip")->capture_default_str()->check(CLI::Range(0.0, 1.0));
+  app.add_option("--epochs", L.ppo.epochs, "gradient steps per update")->capture_default_str()->check(CLI::Range(1, 64));
+  app.add_option("--max-grad-norm", L.ppo.max_grad_norm, "global-norm gradient clip (<= 0: none)")->capture_default_str();
+  app.add_option("--advantage", o.advantage, "progress (adv = r_t) or gae")->capture_default_str()
+      ->check(CLI::IsMember({"progress", "gae"}));
+  app.add_option("--gamma", L.ppo.gae.gamma, "GAE discount")->capture_default_str()->check(CLI::Range(0.0, 1.0));
+  app.add_option("--lambda", L.ppo.gae.lambda, "GAE lambda")->capture_default_str()->check(CLI::Range(0.0, 1.0));
+  app.add_option("--gae-horizon", L.ppo.gae.horizon, "GAE truncation (steps)")->capture_default_str();
+  app.add_option("--lora-layers", o.lora_layers, "adapted layers (must match the inference service)")->capture_default_str();
+  app.add_option("--lora-rank", L.lora.config.rank, "LoRA rank")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--lora-alpha", L.lora.config.alpha, "LoRA alpha")->capture_default_str();
+  app.add_option("--lora-seed", L.lora_seed, "seed of the initial A")->capture_default_str();
+  CLI11_PARSE(app, argc, argv);
+  install_shutdown_handlers();
+  try {
+    L.buffer.batch_size = static_cast<size_t>(k);
+    L.buffer.max_lag = std::max<uint32_t>(16, 2 * k);
+    L.ppo.advantage = o.advantage == "gae" ? learner::AdvantageMode::gae : learner::AdvantageMode::progress;
+    L.lora.layers = policy::parse_layer_list(o.lora_layers);
+    LearnerService(o, policy::CompactVla::load(o.weights)).run();
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+    return 2;
+  }
+  return 0;
+}

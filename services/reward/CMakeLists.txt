@@ -1,0 +1,2 @@
+add_executable(ttvla-reward main.cpp)
+target_link_libraries(ttvla-reward PRIVATE ttvla_dds ttvla_common CLI11::CLI11)

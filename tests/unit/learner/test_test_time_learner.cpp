@@ -1,0 +1,107 @@
+// TestTimeLearner: one update per K joined transitions with versions and after_step, identical
+// adapters from identical input, per-episode reset to the initial adapter, continual mode.
+#include <gtest/gtest.h>
+
+#include "ttvla/learner/test_time_learner.h"
+
+using namespace ttvla;
+using namespace ttvla::learner;
+
+namespace {
+
+policy::CompactVla tiny_base() {
+  policy::CompactVlaConfig c;
+  c.image_w = 16, c.image_h = 12, c.channels = {4, 5, 6, 6}, c.embed_dim = 8, c.hidden = 16;
+  c.tokenizer.buckets = 97;
+  policy::CompactVla m(c);
+  Rng rng(2);
+  m.init_base(rng);
+  return m;
+}
+
+TestTimeLearnerConfig tiny_config() {
+  TestTimeLearnerConfig c;
+  c.lora.config.rank = 4;
+  c.ppo.adam.lr = 1e-2f;
+  return c;
+}
+
+// Feeds steps [0, steps) of an episode (observation, action, progress p_t = t / steps), plus the
+// final observation's progress, and collects the adapters.
+std::vector<AdapterUpdate> feed(TestTimeLearner& learner, uint64_t episode, int steps) {
+  std::vector<uint8_t> frame(16 * 12 * 3);
+  std::array<float, 8> proprio{0.1f, 0, 0.2f, 1, 0, 0, 0, 0.04f};
+  const std::vector<int32_t> instruction = learner.model().tokenizer.encode("put the cup on the plate");
+  std::vector<AdapterUpdate> out;
+  for (int t = 0; t <= steps; ++t) {
+    for (size_t i = 0; i < frame.size(); ++i) frame[i] = static_cast<uint8_t>((i * 13 + t * 7) % 256);
+    EXPECT_EQ(learner.add_observation(episode, t, {frame.data(), 16, 12, proprio.data(), &instruction}),
+              Verdict::accepted);
+    if (t < steps) {
+      ActionPart a{episode, static_cast<uint32_t>(t), std::vector<uint8_t>(7, static_cast<uint8_t>(40 + t)), -30.0, 0};
+      EXPECT_EQ(learner.add_action(a), Verdict::accepted);
+    }
+    EXPECT_EQ(learner.add_progress({episode, static_cast<uint32_t>(t), double(t % 5) / 5.0}), Verdict::accepted);
+    learner.update(out);
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST(TestTimeLearner, OneUpdatePerKTransitionsWithVersionsAndAfterStep) {
+  TestTimeLearner learner(tiny_base(), tiny_config());
+  learner.begin_episode(7, 24, false);
+  const auto updates = feed(learner, 7, 24);
+  ASSERT_EQ(updates.size(), 3u);
+  for (size_t i = 0; i < updates.size(); ++i) {
+    EXPECT_EQ(updates[i].version, i + 1);
+    EXPECT_EQ(updates[i].episode_id, 7u);
+    EXPECT_EQ(updates[i].after_step, 8 * (i + 1) - 1);
+    EXPECT_TRUE(updates[i].stats.applied) << updates[i].stats.skipped;
+    EXPECT_EQ(updates[i].adapter.metadata.at("base_model_id"), learner.base_model_id());
+  }
+  EXPECT_NE(updates[0].adapter.tensors.at("head.lora_B").data, updates[2].adapter.tensors.at("head.lora_B").data);
+}
+
+TEST(TestTimeLearner, IdenticalInputGivesIdenticalAdapters) {
+  TestTimeLearner a(tiny_base(), tiny_config()), b(tiny_base(), tiny_config());
+  a.begin_episode(1, 16, false);
+  b.begin_episode(1, 16, false);
+  const auto ua = feed(a, 1, 16), ub = feed(b, 1, 16);
+  ASSERT_EQ(ua.size(), ub.size());
+  for (size_t i = 0; i < ua.size(); ++i)
+    for (const auto& [name, t] : ua[i].adapter.tensors) EXPECT_EQ(ub[i].adapter.tensors.at(name).data, t.data) << name;
+}
+
+TEST(TestTimeLearner, EpisodeStartReturnsToTheInitialAdapterUnlessContinual) {
+  TestTimeLearner learner(tiny_base(), tiny_config());
+  const auto initial = learner.model().export_adapter();
+  learner.begin_episode(1, 16, false);
+  const auto first = feed(learner, 1, 16);
+  learner.begin_episode(2, 16, false);
+  EXPECT_EQ(learner.version(), 0u);
+  EXPECT_EQ(learner.model().export_adapter().tensors.at("fc1.lora_B").data, initial.tensors.at("fc1.lora_B").data);
+  // The second episode with the same data learns the same adapters: the optimiser was reset too.
+  const auto second = feed(learner, 2, 16);
+  EXPECT_EQ(second.back().adapter.tensors.at("head.lora_B").data, first.back().adapter.tensors.at("head.lora_B").data);
+
+  learner.begin_episode(3, 16, /*continual=*/true);
+  EXPECT_EQ(learner.version(), 2u);
+  const auto third = feed(learner, 3, 16);
+  EXPECT_EQ(third.front().version, 3u);
+  EXPECT_NE(third.back().adapter.tensors.at("head.lora_B").data, first.back().adapter.tensors.at("head.lora_B").data);
+}
+
+TEST(TestTimeLearner, DataOfOtherEpisodesIsRejectedWithoutRunningTheModel) {
+  TestTimeLearner learner(tiny_base(), tiny_config());
+  learner.begin_episode(5, 16, false);
+  std::vector<uint8_t> frame(16 * 12 * 3, 9);
+  std::array<float, 8> proprio{};
+  const std::vector<int32_t> instruction = {0};
+  EXPECT_EQ(learner.add_observation(4, 0, {frame.data(), 16, 12, proprio.data(), &instruction}),
+            Verdict::unknown_episode);
+  EXPECT_EQ(learner.add_progress({5, 0, 1.5}), Verdict::invalid_progress);
+  EXPECT_EQ(learner.add_progress({5, 0, 0.5}), Verdict::accepted);
+  EXPECT_EQ(learner.add_progress({5, 0, 0.5}), Verdict::duplicate);
+}
