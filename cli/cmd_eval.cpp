@@ -308,8 +308,10 @@ void add_up_command(CLI::App& app) {
   auto opts = std::make_shared<EvalOptions>();
   opts->suite = "unseen";
   opts->trials = 4;
+  opts->policy = "vla";
+  opts->arms = "baseline,ttvla";
   opts->out = "out/up";
-  CLI::App* cmd = app.add_subcommand("up", "the main job: start the services on this host and run the unseen suite");
+  CLI::App* cmd = app.add_subcommand("up", "the main job: the four services on this host, baseline and TT-VLA on the unseen suite");
   add_eval_options(cmd, *opts);
   cmd->add_option("--out", opts->out, "output folder")->capture_default_str();
   cmd->callback([opts] {

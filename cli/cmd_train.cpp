@@ -28,9 +28,17 @@ struct TrainPolicyOptions {
   int log_every = 25;
   bool resume = false;
   bool successful_only = false;
+  int max_idle_steps = 8;
 };
 
-policy::BcData load_demos(const std::vector<std::string>& dirs, bool successful_only, int* episodes_out) {
+// Phase index of the scripted expert's "done" (cli/cmd_collect.cpp kPhaseNames): it holds still.
+constexpr uint8_t kExpertPhaseDone = 8;
+
+// Loads the demonstrations. An expert episode is finished in ~30 of its 160 steps and holds still
+// afterwards; only the first `max_idle_steps` of those frames are kept (< 0: all), or the
+// zero-motion label would be 80% of the data and dominate the policy's mode.
+policy::BcData load_demos(const std::vector<std::string>& dirs, bool successful_only, int max_idle_steps,
+                          int* episodes_out, size_t* idle_dropped) {
   policy::BcData data;
   int episode_index = 0;
   for (const auto& dir : dirs) {
@@ -54,7 +62,12 @@ policy::BcData load_demos(const std::vector<std::string>& dirs, bool successful_
         instruction = static_cast<int32_t>(data.instructions.size());
         data.instructions.push_back(ep.instruction);
       }
+      int idle = 0;
       for (const auto& s : ep.steps) {
+        if (s.expert_phase == kExpertPhaseDone && max_idle_steps >= 0 && ++idle > max_idle_steps) {
+          ++*idle_dropped;
+          continue;
+        }
         data.frames.insert(data.frames.end(), s.rgb.begin(), s.rgb.end());
         data.proprio.push_back(s.proprio);
         data.labels.push_back(s.expert_action);
@@ -76,9 +89,10 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
     throw std::invalid_argument("--resume: no checkpoint '" + ckpt + "' to resume from");
   const auto t0 = std::chrono::steady_clock::now();
   int episodes = 0;
-  const policy::BcData data = load_demos(o.data, o.successful_only, &episodes);
-  std::fprintf(stderr, "loaded %zu samples from %d episodes (%dx%d frames, %zu instructions)\n", data.size(),
-               episodes, data.frame_w, data.frame_h, data.instructions.size());
+  size_t idle_dropped = 0;
+  const policy::BcData data = load_demos(o.data, o.successful_only, o.max_idle_steps, &episodes, &idle_dropped);
+  std::fprintf(stderr, "loaded %zu samples from %d episodes (%dx%d frames, %zu instructions; %zu idle frames left out)\n",
+               data.size(), episodes, data.frame_w, data.frame_h, data.instructions.size(), idle_dropped);
 
   policy::CompactVla model;
   Rng init_rng = Rng(o.bc.seed).fork(1);
@@ -153,6 +167,8 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
                             {"seed", o.bc.seed},
                             {"episodes", episodes},
                             {"samples", data.size()},
+                            {"idle_frames_left_out", idle_dropped},
+                            {"max_idle_steps", o.max_idle_steps},
                             {"train_samples", trainer.train_samples()},
                             {"val_samples", trainer.val_samples()},
                             {"steps", trainer.total_steps()},
@@ -219,6 +235,8 @@ void add_train_command(CLI::App& app, int argc, char** argv) {
   cmd->add_option("--checkpoint-every", o->checkpoint_every, "steps between checkpoints (OUT.ckpt)")->capture_default_str();
   cmd->add_flag("--resume", o->resume, "continue from OUT.ckpt");
   cmd->add_flag("--successful-only", o->successful_only, "skip episodes that did not succeed");
+  cmd->add_option("--max-idle-steps", o->max_idle_steps, "frames kept per episode once the expert is done (< 0: all)")
+      ->capture_default_str();
   std::string command_line = "ttvla";
   for (int i = 1; i < argc; ++i) command_line += std::string(" ") + argv[i];
   cmd->callback([o, command_line] { run_train_policy(*o, command_line); });

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <CLI/CLI.hpp>
+#include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
@@ -35,21 +36,26 @@ void run_bench_policy(const std::string& json_path, int iterations);
 // The q-quantile (0..1) of `v` with linear interpolation; 0 for an empty vector.
 double percentile(std::vector<double> v, double q);
 
-// A one-line progress bar with rate and ETA on stderr (redrawn in place).
+// A one-line progress bar with rate and ETA on stderr: redrawn in place on a terminal; into a
+// log file (not a terminal), one line every 10 s and the last one.
 class ProgressBar {
  public:
-  ProgressBar(std::string unit, int total) : unit_(std::move(unit)), total_(total), start_(Clock::now()) {}
+  ProgressBar(std::string unit, int total)
+      : unit_(std::move(unit)), total_(total), start_(Clock::now()), terminal_(isatty(STDERR_FILENO) == 1) {}
   void update(int done, const std::string& suffix = "") {
-    const double elapsed_s = std::chrono::duration<double>(Clock::now() - start_).count();
+    const auto now = Clock::now();
+    if (!terminal_ && done < total_ && now - last_line_ < std::chrono::seconds(10)) return;
+    last_line_ = now;
+    const double elapsed_s = std::chrono::duration<double>(now - start_).count();
     const double rate = done > 0 ? done / elapsed_s : 0.0;
     const int eta_s = rate > 0 ? static_cast<int>((total_ - done) / rate) : 0;
     const int width = 24;
     const int filled = total_ > 0 ? width * done / total_ : width;
     std::string bar(filled, '#');
     bar.resize(width, '.');
-    std::fprintf(stderr, "\r[%s] %d/%d %s  %.2f/s  ETA %02d:%02d  %s   ", bar.c_str(), done, total_, unit_.c_str(),
-                 rate, eta_s / 60, eta_s % 60, suffix.c_str());
-    if (done >= total_) std::fprintf(stderr, "\n");
+    std::fprintf(stderr, "%s[%s] %d/%d %s  %.2f/s  ETA %02d:%02d  %s   ", terminal_ ? "\r" : "", bar.c_str(), done,
+                 total_, unit_.c_str(), rate, eta_s / 60, eta_s % 60, suffix.c_str());
+    if (done >= total_ || !terminal_) std::fprintf(stderr, "\n");
     std::fflush(stderr);
   }
 
@@ -57,7 +63,8 @@ class ProgressBar {
   using Clock = std::chrono::steady_clock;
   std::string unit_;
   int total_;
-  Clock::time_point start_;
+  Clock::time_point start_, last_line_{};
+  bool terminal_;
 };
 
 }  // namespace ttvla::cli

@@ -1,0 +1,125 @@
+// The TT-VLA loop as four processes (ttvla-sim, ttvla-inference, ttvla-reward --estimator oracle,
+// ttvla-learner) in lockstep: the action at step t uses the adapter after floor(t / K) updates,
+// adapters are learned and applied, and two episodes with one seed are bit-identical (per-episode
+// reset of adapter, optimiser and sampling stream). A small random model keeps it fast.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "ttvla/dds/endpoint.h"
+#include "ttvla/policy/model.h"
+#include "../support/service.h"
+
+using namespace std::chrono_literals;
+namespace msg = ttvla::msg;
+
+namespace {
+
+struct EpisodeTrace {
+  std::vector<std::array<uint8_t, 7>> tokens;
+  std::vector<uint32_t> adapter_version;
+  std::vector<float> logp;
+  bool finished = false;
+};
+
+msg::EpisodeCommand start(uint64_t id, uint64_t seed, uint32_t horizon) {
+  auto c = ttvla::dds::make_sample<msg::EpisodeCommand>();
+  c.episode_id(id);
+  c.suite("test");
+  c.task("training");
+  c.seed(seed);
+  c.mode(msg::LOCKSTEP);
+  c.horizon_steps(horizon);
+  c.continual(false);
+  c.kind(msg::START);
+  return c;
+}
+
+class TtvlaLoop : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ttvla::testing::isolate_dds("loop-test");
+    dir_ = std::filesystem::temp_directory_path() / ("ttvla_loop_test_" + std::to_string(getpid()));
+    std::filesystem::create_directories(dir_);
+    ttvla::policy::CompactVlaConfig c;
+    c.image_w = 32, c.image_h = 24, c.channels = {4, 6, 8, 8}, c.embed_dim = 8, c.hidden = 32;
+    c.tokenizer.buckets = 97;
+    ttvla::policy::CompactVla model(c);
+    ttvla::Rng rng(4);
+    model.init_base(rng);
+    // Small actions (a few mm per step) so the arm stays in its workspace.
+    ttvla::policy::ActionTokenizer::Action low{}, high{};
+    for (int d = 0; d < 7; ++d) low[d] = d < 3 ? -0.01f : -0.05f, high[d] = -low[d];
+    model.actions = ttvla::policy::ActionTokenizer(low, high);
+    weights_ = (dir_ / "model.safetensors").string();
+    model.save(weights_);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+
+  EpisodeTrace run_episode(ttvla::dds::Writer<msg::EpisodeCommand>& commands, ttvla::dds::Reader<msg::Action>& actions,
+                           ttvla::dds::Reader<msg::EpisodeStatus>& statuses, uint64_t id, uint64_t seed,
+                           uint32_t horizon) {
+    EpisodeTrace trace;
+    trace.tokens.resize(horizon);
+    trace.adapter_version.assign(horizon, ~0u);
+    trace.logp.resize(horizon);
+    EXPECT_TRUE(commands.write(start(id, seed, horizon)));
+    const auto deadline = std::chrono::steady_clock::now() + 120s;
+    msg::Action a;
+    msg::EpisodeStatus s;
+    while (!trace.finished && std::chrono::steady_clock::now() < deadline) {
+      while (actions.try_take(a))
+        if (a.episode_id() == id && a.step() < horizon) {
+          for (int d = 0; d < 7; ++d) trace.tokens[a.step()][d] = a.tokens()[d];
+          trace.adapter_version[a.step()] = a.adapter_version();
+          trace.logp[a.step()] = a.logp();
+        }
+      if (statuses.take(s, 20ms) && s.episode_id() == id && (s.state() == msg::FINISHED || s.state() == msg::FAILED)) {
+        EXPECT_EQ(s.state(), msg::FINISHED) << s.reason().to_string();
+        trace.finished = true;
+      }
+    }
+    while (actions.try_take(a))
+      if (a.episode_id() == id && a.step() < horizon) {
+        for (int d = 0; d < 7; ++d) trace.tokens[a.step()][d] = a.tokens()[d];
+        trace.adapter_version[a.step()] = a.adapter_version();
+        trace.logp[a.step()] = a.logp();
+      }
+    return trace;
+  }
+
+  std::filesystem::path dir_;
+  std::string weights_;
+};
+
+}  // namespace
+
+TEST_F(TtvlaLoop, LockstepUsesTheDueAdapterAndRepeatsBitForBit) {
+  using ttvla::testing::Service;
+  Service sim("ttvla-sim", {}, (dir_ / "sim.log").string());
+  Service inference("ttvla-inference", {"--weights", weights_, "--lora-rank", "4"}, (dir_ / "inference.log").string());
+  Service reward("ttvla-reward", {"--estimator", "oracle"}, (dir_ / "reward.log").string());
+  Service learner("ttvla-learner", {"--weights", weights_, "--lora-rank", "4", "--lr", "0.01"},
+                  (dir_ / "learner.log").string());
+  ttvla::dds::Participant participant({.name = "test-eval"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::Action> actions(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ASSERT_TRUE(commands.wait_for_matched(3, 30s));  // sim, inference, learner
+  ASSERT_TRUE(learner.wait_for_log("ready on domain", 60s)) << learner.log();
+
+  const uint32_t horizon = 26, k = 8;
+  const EpisodeTrace first = run_episode(commands, actions, statuses, 11, 7, horizon);
+  const EpisodeTrace second = run_episode(commands, actions, statuses, 12, 7, horizon);
+  ASSERT_TRUE(first.finished && second.finished);
+  for (uint32_t t = 0; t < horizon; ++t) {
+    EXPECT_EQ(first.adapter_version[t], t / k) << "step " << t << "\n" << inference.log();
+    EXPECT_EQ(second.adapter_version[t], t / k) << "step " << t;
+  }
+  EXPECT_EQ(first.tokens, second.tokens) << "one seed, two episodes: the actions differ";
+  EXPECT_EQ(first.logp, second.logp);
+  // The seed is what makes them equal: another seed samples other actions.
+  const EpisodeTrace third = run_episode(commands, actions, statuses, 13, 8, horizon);
+  EXPECT_NE(third.tokens, first.tokens);
+  EXPECT_FALSE(learner.log().find("updates (undone 0)") == std::string::npos) << learner.log();
+}
