@@ -174,10 +174,14 @@ void run_eval(const EvalOptions& o) {
   // reward service publishes progress.
   auto wait_for_arm_services = [&](std::vector<std::unique_ptr<ChildProcess>>& group) {
     arm_services_now = &group;
-    const auto deadline = Clock::now() + std::chrono::seconds(30);
+    const int wait_s = o.estimator == "external" ? 120 : 30;
+    const auto deadline = Clock::now() + std::chrono::seconds(wait_s);
     while (!(commands.matched() >= 3 && progress.matched() >= 1 && group.back()->log_contains("ready on domain"))) {
       check_services();
-      if (Clock::now() > deadline) throw std::runtime_error("the learner and reward services did not join within 30 s");
+      if (Clock::now() > deadline)
+        throw std::runtime_error("the learner and a progress publisher did not join domain " + std::to_string(domain) +
+                                 " within " + std::to_string(wait_s) + " s" +
+                                 (progress.matched() ? "" : " (no publisher of ttvla/progress)"));
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
   };
@@ -202,8 +206,9 @@ void run_eval(const EvalOptions& o) {
     // learner is on the graph, the inference service never waits for or receives adapters.
     std::vector<std::unique_ptr<ChildProcess>> arm_services;
     if (arm == "ttvla") {
-      arm_services.push_back(std::make_unique<ChildProcess>(
-          bin + "/ttvla-reward", std::vector<std::string>{"--estimator", o.estimator}, o.out + "/logs/ttvla-reward.log"));
+      if (o.estimator != "external")  // external: the user's own publisher of ttvla/progress joins
+        arm_services.push_back(std::make_unique<ChildProcess>(
+            bin + "/ttvla-reward", std::vector<std::string>{"--estimator", o.estimator}, o.out + "/logs/ttvla-reward.log"));
       arm_services.push_back(std::make_unique<ChildProcess>(
           bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
                                                            std::to_string(o.update_interval)},
@@ -277,8 +282,8 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--weights", o.weights, "--policy vla: base weights")->capture_default_str();
   cmd->add_option("--temperature", o.temperature, "--policy vla: sampling temperature")->capture_default_str();
   cmd->add_flag("--greedy", o.greedy, "--policy vla: argmax actions instead of sampling");
-  cmd->add_option("--estimator", o.estimator, "--arms ttvla: progress estimator of the reward service")
-      ->check(CLI::IsMember({"oracle"}))->capture_default_str();
+  cmd->add_option("--estimator", o.estimator, "--arms ttvla: progress estimator of the reward service; external: start none and wait for your own (docs/PROGRESS.md)")
+      ->check(CLI::IsMember({"oracle", "external"}))->capture_default_str();
   cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();

@@ -11,5 +11,5 @@ bin=build/bin/ttvla
 "$bin" collect --suite training --episodes 350 --seed 1000000 --frame-size 128x96 --action-noise 0.003 --out "$work/demos-a" &
 "$bin" collect --suite training --episodes 350 --seed 2000000 --frame-size 128x96 --action-noise 0.002 --out "$work/demos-b"
 wait
-"$bin" train policy --data "$work/demos-a" "$work/demos-b" --out "$work/compact_vla.safetensors" --epochs 4 --seed 0
+"$bin" train policy --data "$work/demos-a" "$work/demos-b" --out "$work/compact_vla.safetensors" --epochs 12 --seed 0
 echo "weights: $work/compact_vla.safetensors (copy it and its .train.json, .log.csv, .loss.png to models/)"

@@ -16,3 +16,9 @@ if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/physics_trials.cpp)
   target_compile_options(ttvla-physics-trials PRIVATE ${TTVLA_NUMERIC_FLAGS})
   target_link_libraries(ttvla-physics-trials PRIVATE ttvla_sim ttvla_common)
 endif()
+
+# ttvla-progress-opencv: a progress estimator of its own (the swap example of docs/PROGRESS.md).
+if(TARGET ttvla_dds)
+  add_executable(ttvla-progress-opencv progress_opencv.cpp)
+  target_link_libraries(ttvla-progress-opencv PRIVATE ttvla_dds ttvla_common CLI11::CLI11 opencv_imgproc)
+endif()

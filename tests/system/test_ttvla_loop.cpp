@@ -123,3 +123,28 @@ TEST_F(TtvlaLoop, LockstepUsesTheDueAdapterAndRepeatsBitForBit) {
   EXPECT_NE(third.tokens, first.tokens);
   EXPECT_FALSE(learner.log().find("updates (undone 0)") == std::string::npos) << learner.log();
 }
+
+// Swapping the progress estimator: a separate process that publishes ttvla/progress (here the
+// OpenCV example) replaces ttvla-reward; the learner neither knows nor cares.
+TEST_F(TtvlaLoop, AnyProcessPublishingProgressReplacesTheRewardService) {
+  using ttvla::testing::Service;
+  Service sim("ttvla-sim", {}, (dir_ / "sim.log").string());
+  Service inference("ttvla-inference", {"--weights", weights_, "--lora-rank", "4"}, (dir_ / "inference.log").string());
+  Service estimator("ttvla-progress-opencv", {}, (dir_ / "opencv.log").string());
+  Service learner("ttvla-learner", {"--weights", weights_, "--lora-rank", "4"}, (dir_ / "learner.log").string());
+  ttvla::dds::Participant participant({.name = "test-eval"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::Action> actions(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ttvla::dds::Reader<msg::Progress> progress(participant);
+  ASSERT_TRUE(commands.wait_for_matched(3, 30s));
+  ASSERT_TRUE(progress.wait_for_matched(1, 30s));
+  ASSERT_TRUE(learner.wait_for_log("ready on domain", 60s)) << learner.log();
+  const uint32_t horizon = 17;
+  const EpisodeTrace trace = run_episode(commands, actions, statuses, 21, 3, horizon);
+  ASSERT_TRUE(trace.finished);
+  for (uint32_t t = 0; t < horizon; ++t) EXPECT_EQ(trace.adapter_version[t], t / 8) << "step " << t;
+  msg::Progress p;
+  ASSERT_TRUE(progress.take(p, 5s));
+  EXPECT_EQ(p.estimator().to_string(), "opencv-motion");
+}
