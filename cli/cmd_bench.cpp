@@ -25,6 +25,7 @@
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/latency.h"
 #include "ttvla/dds/participant.h"
+#include "ttvla/policy/actor.h"
 #include "ttvla/sim/env.h"
 
 namespace ttvla::cli {
@@ -49,6 +50,7 @@ struct BenchOptions {
   std::string json_path;
   int episodes = 3;
   int iterations = 200;
+  std::string weights = policy::default_model_path();
 };
 
 double measure_frame_memcpy_us() {
@@ -184,15 +186,18 @@ void run_bench_sim(const BenchOptions& o) {
 
 void add_bench_command(CLI::App& app) {
   auto opts = std::make_shared<BenchOptions>();
-  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim, policy)");
+  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim, policy, loop)");
   opts->files.add_options(cmd);
-  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim", "policy"}));
+  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim", "policy", "loop"}));
   cmd->add_option("--json", opts->json_path, "also write the figures to this JSON file");
   cmd->add_option("--episodes", opts->episodes, "expert episodes per measurement")->capture_default_str();
+  cmd->add_option("--weights", opts->weights, "loop: the policy's weights")->capture_default_str();
   cmd->add_option("--iterations", opts->iterations, "policy: timed iterations per figure")->capture_default_str();
   cmd->callback([opts] {
     if (opts->what == "policy")
       run_bench_policy(opts->json_path, opts->iterations);
+    else if (opts->what == "loop")
+      run_bench_loop(opts->files, opts->json_path, opts->episodes, opts->weights);
     else
       run_bench_sim(*opts);
   });

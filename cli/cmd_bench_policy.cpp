@@ -4,7 +4,8 @@
 //   lora_backward_k8_ms_p50  d(sum_i w_i log pi(a_i|o_i)) / d(LoRA) over K = 8 transitions from
 //                            cached fusion inputs (what the learner runs at each update)
 //   bc_samples_per_s_1core   behaviour-cloning throughput (augmented forward + full backward, batch 32)
-//   torch_forward_ms_p50, torch_lora_backward_k8_ms_p50, and the speed-ups (torch / ours)
+//   torch_forward_ms_p50, torch_lora_backward_k8_ms_p50 (PyTorch at its best malloc settings, and
+//   with glibc defaults), and the speed-ups (torch at its best / ours)
 #include <nlohmann/json.hpp>
 
 #include <Eigen/Core>
@@ -24,10 +25,14 @@ using Clock = std::chrono::steady_clock;
 
 double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
 
+// glibc settings that keep PyTorch's large per-call tensors out of mmap/munmap (and their page
+// faults): its forward from a 640x480 frame is ~7x faster with them here. The peer gets them.
+constexpr const char* kTorchMallocEnv = "MALLOC_MMAP_THRESHOLD_=1073741824 MALLOC_TRIM_THRESHOLD_=1073741824";
+
 // Runs the PyTorch twin; its JSON, or an "error" entry saying why there is none.
-nlohmann::json run_torch_twin(int iterations) {
+nlohmann::json run_torch_twin(int iterations, const std::string& env) {
   const std::string script = std::string(TTVLA_SOURCE_DIR) + "/policy/bench/torch_compact_vla.py";
-  const std::string command = "/usr/bin/python3 " + script + " --threads 1 --iterations " +
+  const std::string command = "env " + env + " /usr/bin/python3 " + script + " --threads 1 --iterations " +
                               std::to_string(iterations) + " 2>&1";
   FILE* pipe = popen(command.c_str(), "r");
   if (!pipe) return {{"torch_error", "cannot run " + command}};
@@ -116,7 +121,13 @@ void run_bench_policy(const std::string& json_path, int iterations) {
   j["lora_backward_k8_ms_p50"] = percentile(backward_ms, 0.5);
   j["lora_backward_k8_ms_p90"] = percentile(backward_ms, 0.9);
   j["bc_samples_per_s_1core"] = bc * 1000.0 / percentile(bc_ms, 0.5);
-  j.update(run_torch_twin(iterations));
+  j.update(run_torch_twin(iterations, kTorchMallocEnv));
+  j["torch_malloc"] = kTorchMallocEnv;
+  const nlohmann::json plain = run_torch_twin(iterations, "-u MALLOC_MMAP_THRESHOLD_");
+  if (plain.contains("torch_forward_ms_p50")) {
+    j["torch_forward_default_malloc_ms_p50"] = plain["torch_forward_ms_p50"];
+    j["torch_lora_backward_k8_default_malloc_ms_p50"] = plain["torch_lora_backward_k8_ms_p50"];
+  }
   if (j.contains("torch_forward_ms_p50")) {
     j["forward_speedup_vs_torch"] = j["torch_forward_ms_p50"].get<double>() / j["forward_ms_p50"].get<double>();
     j["lora_backward_speedup_vs_torch"] =

@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "commands.h"
+#include "eval_report.h"
 #include "process.h"
 #include "ttvla/common/shutdown.h"
 #include "ttvla/dds/endpoint.h"
@@ -44,53 +45,21 @@ struct EvalOptions {
   // --arms ttvla
   std::string estimator = "oracle";
   int update_interval = 8;
+  bool resume = false;
 };
 
-struct EpisodeRecord {
-  std::string task, arm, policy, reason;
-  uint64_t seed = 0, episode_id = 0;
-  bool success = false, finished = false;
-  double wall_s = 0;
-  std::vector<float> progress;  // p_t per step from the reward service (-1 where none came)
-};
-
-void write_results(const EvalOptions& o, const std::vector<std::string>& tasks, const std::vector<std::string>& arms,
-                   const std::vector<EpisodeRecord>& records) {
-  nlohmann::json j;
-  j["format"] = "ttvla-results/1";
-  j["suite"] = o.suite;
-  j["policy"] = o.policy;
-  j["trials"] = o.trials;
-  j["seed"] = o.seed;
-  j["mode"] = o.mode;
-  j["horizon_steps"] = o.horizon_steps;
+nlohmann::json report_header(const EvalOptions& o) {
+  nlohmann::json j = {{"suite", o.suite},   {"policy", o.policy}, {"trials", o.trials},
+                      {"seed", o.seed},     {"mode", o.mode},     {"horizon_steps", o.horizon_steps},
+                      {"arms", o.arms}};
   if (o.policy == "vla") {
     j["weights"] = o.weights;
     j["temperature"] = o.temperature;
     j["greedy"] = o.greedy;
+    j["estimator"] = o.estimator;
+    j["update_interval"] = o.update_interval;
   }
-  j["tasks"] = nlohmann::json::array();
-  int failed_runs = 0;
-  for (const auto& task : tasks)
-    for (const auto& arm : arms) {
-      int episodes = 0, successes = 0;
-      std::vector<uint64_t> seeds;
-      for (const auto& r : records)
-        if (r.task == task && r.arm == arm) {
-          ++episodes;
-          successes += r.success;
-          seeds.push_back(r.seed);
-          failed_runs += !r.finished;
-        }
-      if (episodes == 0) continue;
-      j["tasks"].push_back({{"task", task}, {"arm", arm}, {"policy", o.policy}, {"episodes", episodes},
-                            {"successes", successes}, {"success_rate", double(successes) / episodes},
-                            {"seeds", seeds}});
-    }
-  j["episodes_not_finished"] = failed_runs;
-  const std::string path = o.out + "/results.json";
-  std::ofstream(path + ".tmp") << j.dump(2) << "\n";
-  std::filesystem::rename(path + ".tmp", path);
+  return j;
 }
 
 void print_table(const std::vector<std::string>& tasks, const std::vector<std::string>& arms,
@@ -192,8 +161,18 @@ void run_eval(const EvalOptions& o) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
 
-  std::ofstream episodes_log(o.out + "/episodes.jsonl", std::ios::app);
-  std::vector<EpisodeRecord> records;
+  // --resume: episodes already on record are not run again (matched by task, arm and seed).
+  const std::string log_path = o.out + "/episodes.jsonl";
+  if (!o.resume && std::filesystem::exists(log_path) && std::filesystem::file_size(log_path) > 0)
+    throw std::invalid_argument(o.out + " already has episodes: pass --resume to continue that run, or another --out");
+  std::vector<EpisodeRecord> records = o.resume ? read_episode_records(log_path) : std::vector<EpisodeRecord>{};
+  auto on_record = [&](const std::string& task, const std::string& arm, uint64_t seed) {
+    for (const auto& r : records)
+      if (r.task == task && r.arm == arm && r.seed == seed) return true;
+    return false;
+  };
+  if (o.resume) std::fprintf(stderr, "resuming: %zu episodes on record in %s\n", records.size(), log_path.c_str());
+  std::ofstream episodes_log(log_path, std::ios::app);
   const int total = static_cast<int>(tasks.size() * arms.size()) * o.trials;
   ProgressBar bar("episodes", total);
   // Episode ids are unique per run (time-based prefix), so a sim never mistakes a new run's
@@ -201,6 +180,7 @@ void run_eval(const EvalOptions& o) {
   const uint64_t id_base = static_cast<uint64_t>(std::time(nullptr)) << 20;
   uint64_t next_id = id_base + 1;
   int successes = 0;
+  for (const auto& r : records) successes += r.success;
   for (const auto& arm : arms) {
     // The TT-VLA arm adds the reward and learner participants for its episodes only: while no
     // learner is on the graph, the inference service never waits for or receives adapters.
@@ -218,6 +198,7 @@ void run_eval(const EvalOptions& o) {
     for (const auto& task : tasks)
       for (int trial = 0; trial < o.trials; ++trial) {
         if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
+        if (on_record(task, arm, o.seed + static_cast<uint64_t>(trial))) continue;
         EpisodeRecord rec{task, arm, o.policy, "", o.seed + static_cast<uint64_t>(trial), next_id++};
         msg::EpisodeCommand c = dds::make_sample<msg::EpisodeCommand>();
         c.episode_id(rec.episode_id);
@@ -230,8 +211,13 @@ void run_eval(const EvalOptions& o) {
         c.kind(msg::START);
         const auto started = Clock::now();
         msg::Progress drained;
-        while (progress.try_take(drained)) {
+        while (progress.try_take(drained)) {  // leftovers of earlier episodes
         }
+        auto keep_progress = [&rec](const msg::Progress& p) {
+          if (p.episode_id() != rec.episode_id) return;
+          if (rec.progress.size() <= p.step()) rec.progress.resize(p.step() + 1, -1.0f);
+          rec.progress[p.step()] = p.progress();
+        };
         if (!commands.write(c)) throw std::runtime_error("could not publish the episode command");
         msg::EpisodeStatus s;
         bool done = false;
@@ -241,11 +227,7 @@ void run_eval(const EvalOptions& o) {
             rec.reason = "no final status within " + std::to_string(o.episode_timeout_s) + " s";
             break;
           }
-          while (progress.try_take(drained))
-            if (drained.episode_id() == rec.episode_id) {
-              if (rec.progress.size() <= drained.step()) rec.progress.resize(drained.step() + 1, -1.0f);
-              rec.progress[drained.step()] = drained.progress();
-            }
+          while (progress.try_take(drained)) keep_progress(drained);
           if (!statuses.take(s, std::chrono::milliseconds(20))) continue;
           if (s.episode_id() != rec.episode_id) continue;
           if (s.state() == msg::FINISHED || s.state() == msg::FAILED) {
@@ -256,21 +238,25 @@ void run_eval(const EvalOptions& o) {
           }
         }
         rec.wall_s = std::chrono::duration<double>(Clock::now() - started).count();
+        // The final status can overtake the last progress (of the final observation): wait for
+        // it, bounded, when a reward service is scoring this episode.
+        const auto progress_deadline = Clock::now() + std::chrono::seconds(2);
+        while (!rec.progress.empty() && static_cast<int>(rec.progress.size()) <= o.horizon_steps &&
+               Clock::now() < progress_deadline) {
+          if (progress.take(drained, std::chrono::milliseconds(20))) keep_progress(drained);
+        }
         successes += rec.success;
         records.push_back(rec);
-        episodes_log << nlohmann::json{{"task", rec.task}, {"arm", rec.arm}, {"policy", rec.policy},
-                                       {"seed", rec.seed}, {"episode_id", rec.episode_id},
-                                       {"finished", rec.finished}, {"success", rec.success},
-                                       {"reason", rec.reason}, {"wall_s", rec.wall_s},
-                                       {"progress", rec.progress}}
-                            .dump()
-                     << std::endl;
+        episodes_log << rec.to_json().dump() << std::endl;
         bar.update(static_cast<int>(records.size()),
                    arm + " " + task + "  success " + std::to_string(100 * successes / static_cast<int>(records.size())) + "%");
       }
     arm_services_now = nullptr;
   }
-  write_results(o, tasks, arms, records);
+  TaskGroups groups;
+  for (const char* group : {"execution", "vision", "semantics", "training"})
+    groups.emplace_back(group, suite.resolve_suite(group));
+  write_eval_report(o.out, report_header(o), tasks, arms, records, groups, o.update_interval);
   print_table(tasks, arms, records);
   std::printf("\nwrote %s/results.json (%zu episodes)\n", o.out.c_str(), records.size());
 }
@@ -293,6 +279,7 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--mode", o.mode, "timing mode")->check(CLI::IsMember({"lockstep", "realtime"}))->capture_default_str();
   cmd->add_option("--horizon", o.horizon_steps, "steps per episode")->capture_default_str()->check(CLI::Range(1, 1000));
   cmd->add_option("--episode-timeout", o.episode_timeout_s, "seconds before an episode is given up")->capture_default_str();
+  cmd->add_flag("--resume", o.resume, "continue the run in --out: skip the episodes already in episodes.jsonl");
   cmd->add_option("--domain", o.domain, "DDS domain id (default: $TTVLA_DOMAIN, else one per run)");
 }
 

@@ -1,4 +1,6 @@
 // `ttvla`: the command line of the project (DESIGN section 9).
+#include <malloc.h>
+
 #include <cstdio>
 #include <exception>
 
@@ -7,6 +9,10 @@
 
 int main(int argc, char** argv) {
   ttvla::init_logging("ttvla");
+  // Training and benchmarks allocate large short-lived buffers (Eigen temporaries of batch
+  // backward passes); keep them on the heap instead of mmap/munmap and their page faults.
+  mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  mallopt(M_TRIM_THRESHOLD, 1 << 30);
   CLI::App app{"ttvla: test-time reinforcement learning of vision-language-action policies"};
   app.require_subcommand(1);
   ttvla::cli::add_render_command(app);

@@ -68,10 +68,11 @@ void LinePlot::save(const std::string& path) const {
         continue;
       }
       const cv::Point p(px(s.x[i]), py(s.y[i]));
-      if (have_prev) cv::line(img, prev, p, colour, 2, cv::LINE_AA);
+      if (have_prev && s.lines) cv::line(img, prev, p, colour, 2, cv::LINE_AA);
       if (s.markers) cv::circle(img, p, 4, colour, cv::FILLED, cv::LINE_AA);
       prev = p, have_prev = true;
     }
+    if (s.label.empty()) continue;
     cv::line(img, {left + pw - 300, legend_y - 4}, {left + pw - 275, legend_y - 4}, colour, 2);
     cv::putText(img, s.label, {left + pw - 270, legend_y}, font, 0.45, axis, 1, cv::LINE_AA);
     legend_y += 18;

@@ -8,10 +8,11 @@
 namespace ttvla::cli {
 
 struct PlotSeries {
-  std::string label;
+  std::string label;  // empty: not in the legend
   std::vector<double> x, y;
   int r = 0, g = 0, b = 0;  // colour
   bool markers = false;     // draw a dot at each point
+  bool lines = true;        // join the points
 };
 
 struct LinePlot {

@@ -70,3 +70,33 @@ TEST(Collect, WritesADatasetThatReadsBack) {
   // Stages only move forward in a successful demonstration, and it ends placed.
   if (infos[0].success) EXPECT_EQ(ep.steps.back().stage, 3);
 }
+
+// Both arms with the shipped policy: paired comparisons in results.json, the Table 1 layout in
+// results.md, results.csv, and --resume running only the episodes not yet on record.
+TEST(Eval, ArmsAreComparedPairedAndResumeSkipsWhatIsOnRecord) {
+  const std::string out = ::testing::TempDir() + "ttvla-eval-arms-" + std::to_string(getpid());
+  setenv("TTVLA_PARTITION", ("eval-arms-test-" + std::to_string(getpid())).c_str(), 1);
+  std::filesystem::remove_all(out);
+  const std::string base = std::string(TTVLA_BINARY_DIR) +
+                           "/bin/ttvla eval --policy vla --arms baseline,ttvla --suite obj_pos --horizon 20 --seed 5 --out " + out;
+  ASSERT_EQ(std::system((base + " --trials 1 > " + out + ".log 2>&1").c_str()), 0) << "see " << out << ".log";
+  EXPECT_NE(std::system((base + " --trials 2 >> " + out + ".log 2>&1").c_str()), 0) << "an existing run needs --resume";
+  ASSERT_EQ(std::system((base + " --trials 2 --resume >> " + out + ".log 2>&1").c_str()), 0) << "see " << out << ".log";
+  std::ifstream records(out + "/episodes.jsonl");
+  int lines = 0;
+  for (std::string line; std::getline(records, line);) {
+    const nlohmann::json r = nlohmann::json::parse(line);
+    if (r["arm"] == "ttvla") EXPECT_EQ(r["progress"].size(), 21u) << "one progress per observation, final included";
+    ++lines;
+  }
+  EXPECT_EQ(lines, 4) << "2 arms x 2 seeds, each run once";
+  std::ifstream in(out + "/results.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  ASSERT_EQ(j["comparisons"].size(), 2u);  // obj_pos and pooled
+  EXPECT_EQ(j["comparisons"][0]["pairs"], 2);
+  EXPECT_TRUE(j["comparisons"][0].contains("mcnemar_p"));
+  EXPECT_TRUE(std::filesystem::exists(out + "/results.md"));
+  EXPECT_TRUE(std::filesystem::exists(out + "/results.csv"));
+  EXPECT_TRUE(std::filesystem::exists(out + "/success.png"));
+  EXPECT_TRUE(std::filesystem::exists(out + "/progress.png"));
+}

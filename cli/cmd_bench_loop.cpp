@@ -1,0 +1,118 @@
+// `ttvla bench loop`: the TT-VLA loop's speed, in one run.
+//   learner_update_ms_p50         one PPO update on the LoRA adapter (K = 8 transitions)
+//   reward_ms_p50                 the progress estimator per frame (oracle: staged progress)
+//   loop_steps_per_s_inprocess    Env + Actor + estimator + TestTimeLearner in this process, no DDS
+//   loop_steps_per_s_distributed  the same components as four processes in lockstep through DDS
+//                                 (`ttvla eval --arms ttvla`), from each episode's wall time
+//   estimator_calls_per_episode   frames scored per episode (TT-VLA's reference code re-scores
+//                                 the prefix: ~1,680 for 160 steps)
+// Both loops run the same episodes (task training, seeds 0.., horizon 160) with the shipped weights.
+#include <nlohmann/json.hpp>
+
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include <unistd.h>
+
+#include "commands.h"
+#include "process.h"
+#include "ttvla/learner/test_time_learner.h"
+#include "ttvla/policy/actor.h"
+#include "ttvla/sim/env.h"
+
+namespace ttvla::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_between(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+}  // namespace
+
+void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights) {
+  const sim::Catalog catalog = sim::load_catalog(files.catalog);
+  const sim::TaskSuite suite = sim::TaskSuite::load(files.tasks);
+  const policy::CompactVla base = policy::CompactVla::load(weights);
+  policy::Actor actor(base, {});
+  learner::TestTimeLearner learner(base, {});
+  sim::Env env(catalog, suite);
+  const int horizon = sim::kDefaultHorizonSteps;
+
+  std::vector<double> update_ms, reward_ms, episode_s;
+  int calls = 0;
+  std::vector<learner::AdapterUpdate> updates;
+  for (int e = 0; e < episodes; ++e) {
+    const auto t0 = Clock::now();
+    env.reset("training", static_cast<uint64_t>(e));
+    actor.start_episode(static_cast<uint64_t>(e));
+    learner.begin_episode(static_cast<uint64_t>(e) + 1, horizon, false);
+    const std::vector<int32_t> instruction = base.tokenizer.encode(env.instruction());
+    calls = 0;
+    for (int t = 0; t <= horizon; ++t) {
+      const sim::Proprio proprio = env.proprio();
+      const policy::VlaInput in{env.rgb().data(), env.width(), env.height(), proprio.data(), &instruction};
+      const auto r0 = Clock::now();
+      const double p = env.staged_progress();
+      reward_ms.push_back(ms_between(r0, Clock::now()));
+      ++calls;
+      learner.add_observation(e + 1, t, in);
+      learner.add_progress({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t), p});
+      const auto u0 = Clock::now();
+      updates.clear();
+      learner.update(updates);
+      if (!updates.empty()) {
+        update_ms.push_back(ms_between(u0, Clock::now()));
+        actor.set_adapter(updates.back().adapter, "in-process update");
+      }
+      if (t == horizon) break;
+      const policy::ActResult a = actor.act(env.rgb().data(), env.width(), env.height(), proprio.data(),
+                                            env.instruction(), t);
+      learner.add_action({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t),
+                          std::vector<uint8_t>(a.tokens.begin(), a.tokens.end()), a.logp, learner.version()});
+      sim::Action action;
+      for (int d = 0; d < sim::kActionDims; ++d) action.values[d] = a.action[d];
+      env.step(action);
+    }
+    episode_s.push_back(ms_between(t0, Clock::now()) / 1000.0);
+  }
+
+  nlohmann::json j;
+  j["episodes"] = episodes;
+  j["horizon_steps"] = horizon;
+  j["estimator"] = "oracle";
+  j["learner_update_ms_p50"] = percentile(update_ms, 0.5);
+  j["learner_update_ms_p90"] = percentile(update_ms, 0.9);
+  j["reward_ms_p50"] = percentile(reward_ms, 0.5);
+  j["estimator_calls_per_episode"] = calls;
+  j["loop_steps_per_s_inprocess"] = horizon / percentile(episode_s, 0.5);
+
+  // Distributed: the same episodes through `ttvla eval` (sim, inference, reward, learner).
+  const std::string out = (std::filesystem::temp_directory_path() / ("ttvla-bench-loop-" + std::to_string(getpid()))).string();
+  std::filesystem::remove_all(out);
+  {
+    ChildProcess eval(executable_dir() + "/ttvla",
+                      {"eval", "--policy", "vla", "--weights", weights, "--arms", "ttvla", "--estimator", "oracle",
+                       "--suite", "training", "--trials", std::to_string(episodes), "--seed", "0", "--out", out},
+                      out + ".log");
+    while (eval.running()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    if (eval.exit_description() != "exited with status 0")
+      throw std::runtime_error("the distributed loop failed: " + eval.exit_description() + " (log: " + out + ".log)");
+  }
+  std::vector<double> wall_s;
+  std::ifstream records(out + "/episodes.jsonl");
+  for (std::string line; std::getline(records, line);) wall_s.push_back(nlohmann::json::parse(line)["wall_s"].get<double>());
+  if (wall_s.empty()) throw std::runtime_error("the distributed loop wrote no episodes (" + out + ")");
+  j["loop_steps_per_s_distributed"] = horizon / percentile(wall_s, 0.5);
+  j["distributed_per_inprocess"] = j["loop_steps_per_s_distributed"].get<double>() / j["loop_steps_per_s_inprocess"].get<double>();
+  j["targets"] = {{"learner_update_ms_p50", 10.0}, {"reward_ms_p50", 10.0}, {"loop_steps_per_s_distributed", 50.0},
+                  {"distributed_per_inprocess", 0.8}, {"estimator_calls_per_episode", horizon}};
+  std::filesystem::remove_all(out);
+  std::printf("%s\n", j.dump(2).c_str());
+  if (!json_path.empty()) std::ofstream(json_path) << j.dump(2) << "\n";
+}
+
+}  // namespace ttvla::cli
