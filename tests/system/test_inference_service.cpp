@@ -11,7 +11,9 @@
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/policy/model.h"
 #include "../support/raw_writer.h"
+#include "../support/messages.h"
 #include "../support/service.h"
+#include "../support/small_vla.h"
 
 using namespace ttvla;
 using namespace std::chrono_literals;
@@ -27,12 +29,7 @@ class InferenceServiceTest : public ::testing::Test {
     partition_ = std::getenv("TTVLA_PARTITION");
     dir_ = std::filesystem::temp_directory_path() / ("ttvla_inference_test_" + std::to_string(getpid()));
     std::filesystem::create_directories(dir_);
-    policy::CompactVlaConfig c;
-    c.image_w = 16, c.image_h = 12, c.channels = {4, 5, 6, 6}, c.embed_dim = 8, c.hidden = 16;
-    c.tokenizer.buckets = 97;
-    model_ = policy::CompactVla(c);
-    Rng rng(3);
-    model_.init_base(rng);
+    model_ = ttvla::testing::small_vla(3);
     weights_ = (dir_ / "model.safetensors").string();
     model_.save(weights_);
   }
@@ -72,16 +69,7 @@ msg::Observation observation(uint64_t episode, uint32_t step, int w = kW, int h 
 }
 
 msg::EpisodeCommand start(uint64_t episode, uint64_t seed) {
-  auto c = ttvla::dds::make_sample<msg::EpisodeCommand>();
-  c.episode_id(episode);
-  c.suite("test");
-  c.task("training");
-  c.seed(seed);
-  c.mode(msg::LOCKSTEP);
-  c.horizon_steps(160);
-  c.continual(false);
-  c.kind(msg::START);
-  return c;
+  return ttvla::testing::start_command(episode, "training", seed, 160);
 }
 
 // Takes actions until the one answering (episode, step) arrives (answers to repeats included).

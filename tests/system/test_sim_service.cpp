@@ -10,6 +10,7 @@
 
 #include "ttvla/dds/endpoint.h"
 #include "../support/raw_writer.h"
+#include "../support/messages.h"
 #include "../support/service.h"
 
 using namespace ttvla;
@@ -35,17 +36,7 @@ uint64_t fnv1a(const std::vector<uint8_t>& bytes, uint64_t h = 14695981039346656
   return h;
 }
 
-msg::EpisodeCommand start_command(uint64_t id, const std::string& task, uint64_t seed, uint32_t horizon) {
-  auto c = ttvla::dds::make_sample<msg::EpisodeCommand>();
-  c.episode_id(id);
-  c.suite("test");
-  c.task(task);
-  c.seed(seed);
-  c.mode(msg::LOCKSTEP);
-  c.horizon_steps(horizon);
-  c.kind(msg::START);
-  return c;
-}
+using ttvla::testing::start_command;
 
 // Waits for the FINISHED or FAILED status of `id`.
 bool final_status(ttvla::dds::Reader<msg::EpisodeStatus>& statuses, uint64_t id, msg::EpisodeStatus* out,

@@ -8,6 +8,7 @@
 
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/policy/model.h"
+#include "../support/messages.h"
 #include "../support/service.h"
 
 using namespace std::chrono_literals;
@@ -21,19 +22,6 @@ struct EpisodeTrace {
   std::vector<float> logp;
   bool finished = false;
 };
-
-msg::EpisodeCommand start(uint64_t id, uint64_t seed, uint32_t horizon) {
-  auto c = ttvla::dds::make_sample<msg::EpisodeCommand>();
-  c.episode_id(id);
-  c.suite("test");
-  c.task("training");
-  c.seed(seed);
-  c.mode(msg::LOCKSTEP);
-  c.horizon_steps(horizon);
-  c.continual(false);
-  c.kind(msg::START);
-  return c;
-}
 
 class TtvlaLoop : public ::testing::Test {
  protected:
@@ -63,7 +51,7 @@ class TtvlaLoop : public ::testing::Test {
     trace.tokens.resize(horizon);
     trace.adapter_version.assign(horizon, ~0u);
     trace.logp.resize(horizon);
-    EXPECT_TRUE(commands.write(start(id, seed, horizon)));
+    EXPECT_TRUE(commands.write(ttvla::testing::start_command(id, "training", seed, horizon)));
     const auto deadline = std::chrono::steady_clock::now() + 120s;
     msg::Action a;
     msg::EpisodeStatus s;

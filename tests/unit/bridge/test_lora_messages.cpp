@@ -2,6 +2,8 @@
 // transport validation (sealed), and inconsistent messages are refused.
 #include <gtest/gtest.h>
 
+#include "../../support/small_vla.h"
+
 #include "ttvla/bridge/lora_messages.h"
 #include "ttvla/dds/topics.h"
 #include "ttvla/dds/validate.h"
@@ -12,12 +14,8 @@ using namespace ttvla;
 namespace {
 
 policy::CompactVla small_model() {
-  policy::CompactVlaConfig c;
-  c.image_w = 16, c.image_h = 12, c.channels = {4, 5, 6, 6}, c.embed_dim = 8, c.hidden = 16;
-  c.tokenizer.buckets = 97;
-  policy::CompactVla m(c);
+  policy::CompactVla m = ttvla::testing::small_vla(1);
   Rng rng(1);
-  m.init_base(rng);
   policy::LoraTargets targets;
   targets.config.rank = 4;
   m.attach_lora(targets, rng);

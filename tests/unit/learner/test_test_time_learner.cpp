@@ -2,6 +2,8 @@
 // adapters from identical input, per-episode reset to the initial adapter, continual mode.
 #include <gtest/gtest.h>
 
+#include "../../support/small_vla.h"
+
 #include "ttvla/learner/test_time_learner.h"
 
 using namespace ttvla;
@@ -9,15 +11,7 @@ using namespace ttvla::learner;
 
 namespace {
 
-policy::CompactVla tiny_base() {
-  policy::CompactVlaConfig c;
-  c.image_w = 16, c.image_h = 12, c.channels = {4, 5, 6, 6}, c.embed_dim = 8, c.hidden = 16;
-  c.tokenizer.buckets = 97;
-  policy::CompactVla m(c);
-  Rng rng(2);
-  m.init_base(rng);
-  return m;
-}
+policy::CompactVla tiny_base() { return ttvla::testing::small_vla(2); }
 
 TestTimeLearnerConfig tiny_config() {
   TestTimeLearnerConfig c;

@@ -3,6 +3,8 @@
 // and evicted or malformed observations are refused.
 #include <gtest/gtest.h>
 
+#include "../../support/small_vla.h"
+
 #include <array>
 #include <stdexcept>
 #include <vector>
@@ -14,16 +16,7 @@ using namespace ttvla::learner;
 
 namespace {
 
-policy::CompactVlaConfig small_config() {
-  policy::CompactVlaConfig c;
-  c.image_w = 16;
-  c.image_h = 12;
-  c.channels = {4, 5, 6, 6};
-  c.embed_dim = 8;
-  c.hidden = 16;
-  c.tokenizer.buckets = 97;
-  return c;
-}
+policy::CompactVlaConfig small_config() { return ttvla::testing::small_vla_config(); }
 
 policy::CompactVla make_model(Rng& rng, const std::vector<std::string>& targets = {"fc1", "fc2", "head"}) {
   policy::CompactVla model(small_config());

@@ -3,6 +3,8 @@
 // and an episode start returns to the base adapter.
 #include <gtest/gtest.h>
 
+#include "../../support/small_vla.h"
+
 #include "ttvla/policy/actor.h"
 
 using namespace ttvla;
@@ -10,19 +12,7 @@ using namespace ttvla::policy;
 
 namespace {
 
-CompactVla small_model(uint64_t seed) {
-  CompactVlaConfig c;
-  c.image_w = 16;
-  c.image_h = 12;
-  c.channels = {4, 5, 6, 6};
-  c.embed_dim = 8;
-  c.hidden = 16;
-  c.tokenizer.buckets = 97;
-  CompactVla m(c);
-  Rng rng(seed);
-  m.init_base(rng);
-  return m;
-}
+CompactVla small_model(uint64_t seed) { return ttvla::testing::small_vla(seed); }
 
 ActorConfig small_actor() {
   ActorConfig a;

@@ -4,6 +4,8 @@
 // does not allocate in the steady state.
 #include <gtest/gtest.h>
 
+#include "../../support/small_vla.h"
+
 #include <atomic>
 #include <cmath>
 #include <filesystem>
@@ -27,16 +29,7 @@ namespace {
 
 using test::fill_normal;
 
-CompactVlaConfig small_config() {
-  CompactVlaConfig c;
-  c.image_w = 16;
-  c.image_h = 12;
-  c.channels = {4, 5, 6, 6};
-  c.embed_dim = 8;
-  c.hidden = 16;
-  c.tokenizer.buckets = 97;
-  return c;
-}
+CompactVlaConfig small_config() { return ttvla::testing::small_vla_config(); }
 
 struct Batch {
   std::vector<std::vector<uint8_t>> frames;
