@@ -2,6 +2,7 @@
 #include "eval_report.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -43,7 +44,7 @@ nlohmann::json compare(const ArmStats& a, const ArmStats& b) {
 
 std::string percent(double v) {
   char buf[16];
-  std::snprintf(buf, sizeof buf, "%.1f", 100.0 * v);
+  std::snprintf(buf, sizeof buf, "%.1f", std::abs(v) < 5e-4 ? 0.0 : 100.0 * v);  // no "-0.0"
   return buf;
 }
 

@@ -22,7 +22,7 @@ TestTimeLearner::TestTimeLearner(policy::CompactVla base, const TestTimeLearnerC
       ppo_model_(model_, config.buffer.capacity),
       updater_(ppo_model_, config.ppo) {
   base_model_id_ = model_.base_model_id();  // of the base tensors only, as the inference service's
-  initial_adapter_ = model_.export_adapter();
+  initial_adapter_ = model_.export_adapter(base_model_id_);
 }
 
 void TestTimeLearner::begin_episode(uint64_t episode_id, uint32_t horizon, bool continual) {
@@ -30,7 +30,7 @@ void TestTimeLearner::begin_episode(uint64_t episode_id, uint32_t horizon, bool 
   ppo_model_.clear();
   if (continual) return;
   // Same shapes: the LoRA buffers stay in place, so the updater's parameter views stay valid.
-  model_.import_adapter(initial_adapter_, "the initial adapter");
+  model_.import_adapter(initial_adapter_, "the initial adapter", base_model_id_);
   updater_.reset();
   version_ = 0;
 }
@@ -59,7 +59,7 @@ void TestTimeLearner::update(std::vector<AdapterUpdate>& out) {
     u.version = ++version_;
     u.episode_id = batch_.back().episode_id;
     u.after_step = batch_.back().step;
-    u.adapter = model_.export_adapter();
+    u.adapter = model_.export_adapter(base_model_id_);
     out.push_back(std::move(u));
   }
 }

@@ -21,13 +21,13 @@ Actor::Actor(CompactVla model, const ActorConfig& config) : model_(std::move(mod
   base_model_id_ = model_.base_model_id();
   Rng rng(config.sampling_seed);
   model_.attach_lora(config.lora, rng);  // B = 0: the pretrained policy
-  base_adapter_ = model_.export_adapter();
+  base_adapter_ = model_.export_adapter(base_model_id_);
   batch_.resize(1);
 }
 
 void Actor::start_episode(uint64_t episode_seed, bool keep_adapter) {
   episode_seed_ = episode_seed;
-  if (!keep_adapter) model_.import_adapter(base_adapter_, "the base adapter");
+  if (!keep_adapter) model_.import_adapter(base_adapter_, "the base adapter", base_model_id_);
 }
 
 std::string Actor::check(const uint8_t* rgb, int width, int height, const float* proprio, int expected_width,
@@ -62,7 +62,7 @@ ActResult Actor::act(const uint8_t* rgb, int width, int height, const float* pro
 }
 
 void Actor::set_adapter(const Safetensors& adapter, const std::string& source) {
-  model_.import_adapter(adapter, source);
+  model_.import_adapter(adapter, source, base_model_id_);
 }
 
 }  // namespace ttvla::policy

@@ -619,7 +619,7 @@ CompactVla CompactVla::from_safetensors(const Safetensors& st, const std::string
   return model;
 }
 
-Safetensors CompactVla::export_adapter() const {
+Safetensors CompactVla::export_adapter(const std::string& id) const {
   Safetensors st;
   std::string layers;
   const LoraLinear* any = nullptr;
@@ -631,7 +631,7 @@ Safetensors CompactVla::export_adapter() const {
     any = l;
   }
   st.metadata["format"] = "ttvla.lora.v1";
-  st.metadata["base_model_id"] = base_model_id();
+  st.metadata["base_model_id"] = id;
   st.metadata["layers"] = layers;
   if (any) {
     st.metadata["lora_rank"] = std::to_string(any->lora.rank);
@@ -640,11 +640,11 @@ Safetensors CompactVla::export_adapter() const {
   return st;
 }
 
-void CompactVla::import_adapter(const Safetensors& adapter, const std::string& source) {
+void CompactVla::import_adapter(const Safetensors& adapter, const std::string& source, const std::string& own_id) {
   if (metadata(adapter, "format", source) != "ttvla.lora.v1")
     throw std::invalid_argument(source + ": not a ttvla.lora.v1 adapter");
   const std::string id = metadata(adapter, "base_model_id", source);
-  if (id != base_model_id()) throw std::invalid_argument(source + ": adapter is for base model " + id + ", this is " + base_model_id());
+  if (id != own_id) throw std::invalid_argument(source + ": adapter is for base model " + id + ", this is " + own_id);
   const std::vector<std::string> names = parse_layer_list(metadata(adapter, "layers", source));
   LoraConfig cfg;
   if (!names.empty()) {

@@ -163,8 +163,14 @@ class CompactVla {
   // Adapter: "<layer>.lora_A" / ".lora_B" tensors, metadata base_model_id, rank, alpha, layers.
   // import_adapter validates base model, names, shapes and finiteness, and throws
   // std::invalid_argument naming `source` (the model is unchanged on error).
-  Safetensors export_adapter() const;
-  void import_adapter(const Safetensors& adapter, const std::string& source);
+  Safetensors export_adapter() const { return export_adapter(base_model_id()); }
+  void import_adapter(const Safetensors& adapter, const std::string& source) {
+    import_adapter(adapter, source, base_model_id());
+  }
+  // The same with the base model's id known (hashing the base weights costs ~4 ms): for owners
+  // whose base weights do not change, such as the actor and the learner, on every update.
+  Safetensors export_adapter(const std::string& base_model_id) const;
+  void import_adapter(const Safetensors& adapter, const std::string& source, const std::string& base_model_id);
 
   InstructionTokenizer tokenizer;
   ActionTokenizer actions;
