@@ -45,6 +45,7 @@ struct EvalOptions {
   // --arms ttvla
   std::string estimator = "oracle";
   int update_interval = 8;
+  float lr = 1e-4f;
   bool resume = false;
 };
 
@@ -58,6 +59,7 @@ nlohmann::json report_header(const EvalOptions& o) {
     j["greedy"] = o.greedy;
     j["estimator"] = o.estimator;
     j["update_interval"] = o.update_interval;
+    j["lr"] = o.lr;
   }
   return j;
 }
@@ -181,6 +183,56 @@ void run_eval(const EvalOptions& o) {
   uint64_t next_id = id_base + 1;
   int successes = 0;
   for (const auto& r : records) successes += r.success;
+  // Runs one episode through DDS and returns its record.
+  auto run_episode = [&](const std::string& task, const std::string& arm, uint64_t seed, int horizon) {
+    EpisodeRecord rec{task, arm, o.policy, "", seed, next_id++};
+    msg::EpisodeCommand c = dds::make_sample<msg::EpisodeCommand>();
+    c.episode_id(rec.episode_id);
+    c.suite(o.suite.substr(0, 31));
+    c.task(task);
+    c.seed(rec.seed);
+    c.mode(o.mode == "realtime" ? msg::REALTIME : msg::LOCKSTEP);
+    c.horizon_steps(horizon);
+    c.continual(false);
+    c.kind(msg::START);
+    const auto started = Clock::now();
+    msg::Progress drained;
+    while (progress.try_take(drained)) {  // leftovers of earlier episodes
+    }
+    auto keep_progress = [&rec](const msg::Progress& p) {
+      if (p.episode_id() != rec.episode_id) return;
+      if (rec.progress.size() <= p.step()) rec.progress.resize(p.step() + 1, -1.0f);
+      rec.progress[p.step()] = p.progress();
+    };
+    if (!commands.write(c)) throw std::runtime_error("could not publish the episode command");
+    msg::EpisodeStatus s;
+    bool done = false;
+    while (!done) {
+      check_services();
+      if (Clock::now() - started > std::chrono::duration<double>(o.episode_timeout_s)) {
+        rec.reason = "no final status within " + std::to_string(o.episode_timeout_s) + " s";
+        break;
+      }
+      while (progress.try_take(drained)) keep_progress(drained);
+      if (!statuses.take(s, std::chrono::milliseconds(20))) continue;
+      if (s.episode_id() != rec.episode_id) continue;
+      if (s.state() == msg::FINISHED || s.state() == msg::FAILED) {
+        rec.finished = s.state() == msg::FINISHED;
+        rec.success = rec.finished && s.success();
+        rec.reason = s.reason().to_string();
+        done = true;
+      }
+    }
+    rec.wall_s = std::chrono::duration<double>(Clock::now() - started).count();
+    // The final status can overtake the last progress (of the final observation): wait for
+    // it, bounded, when a reward service is scoring this episode.
+    const auto progress_deadline = Clock::now() + std::chrono::seconds(2);
+    while (!rec.progress.empty() && static_cast<int>(rec.progress.size()) <= horizon &&
+           Clock::now() < progress_deadline) {
+      if (progress.take(drained, std::chrono::milliseconds(20))) keep_progress(drained);
+    }
+    return rec;
+  };
   for (const auto& arm : arms) {
     // The TT-VLA arm adds the reward and learner participants for its episodes only: while no
     // learner is on the graph, the inference service never waits for or receives adapters.
@@ -191,60 +243,19 @@ void run_eval(const EvalOptions& o) {
             bin + "/ttvla-reward", std::vector<std::string>{"--estimator", o.estimator}, o.out + "/logs/ttvla-reward.log"));
       arm_services.push_back(std::make_unique<ChildProcess>(
           bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
-                                                           std::to_string(o.update_interval)},
+                                                           std::to_string(o.update_interval), "--lr", std::to_string(o.lr)},
           o.out + "/logs/ttvla-learner.log"));
       wait_for_arm_services(arm_services);
+      // A warm-up episode, not recorded: a writer may match a reader a little after the reader
+      // matched it, and a sample written in between never arrives; the first recorded episode
+      // then lost its first progress and stalled on the adapter it never got.
+      run_episode(tasks.front(), arm, o.seed, o.update_interval + 1);
     }
     for (const auto& task : tasks)
       for (int trial = 0; trial < o.trials; ++trial) {
         if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
         if (on_record(task, arm, o.seed + static_cast<uint64_t>(trial))) continue;
-        EpisodeRecord rec{task, arm, o.policy, "", o.seed + static_cast<uint64_t>(trial), next_id++};
-        msg::EpisodeCommand c = dds::make_sample<msg::EpisodeCommand>();
-        c.episode_id(rec.episode_id);
-        c.suite(o.suite.substr(0, 31));
-        c.task(task);
-        c.seed(rec.seed);
-        c.mode(o.mode == "realtime" ? msg::REALTIME : msg::LOCKSTEP);
-        c.horizon_steps(o.horizon_steps);
-        c.continual(false);
-        c.kind(msg::START);
-        const auto started = Clock::now();
-        msg::Progress drained;
-        while (progress.try_take(drained)) {  // leftovers of earlier episodes
-        }
-        auto keep_progress = [&rec](const msg::Progress& p) {
-          if (p.episode_id() != rec.episode_id) return;
-          if (rec.progress.size() <= p.step()) rec.progress.resize(p.step() + 1, -1.0f);
-          rec.progress[p.step()] = p.progress();
-        };
-        if (!commands.write(c)) throw std::runtime_error("could not publish the episode command");
-        msg::EpisodeStatus s;
-        bool done = false;
-        while (!done) {
-          check_services();
-          if (Clock::now() - started > std::chrono::duration<double>(o.episode_timeout_s)) {
-            rec.reason = "no final status within " + std::to_string(o.episode_timeout_s) + " s";
-            break;
-          }
-          while (progress.try_take(drained)) keep_progress(drained);
-          if (!statuses.take(s, std::chrono::milliseconds(20))) continue;
-          if (s.episode_id() != rec.episode_id) continue;
-          if (s.state() == msg::FINISHED || s.state() == msg::FAILED) {
-            rec.finished = s.state() == msg::FINISHED;
-            rec.success = rec.finished && s.success();
-            rec.reason = s.reason().to_string();
-            done = true;
-          }
-        }
-        rec.wall_s = std::chrono::duration<double>(Clock::now() - started).count();
-        // The final status can overtake the last progress (of the final observation): wait for
-        // it, bounded, when a reward service is scoring this episode.
-        const auto progress_deadline = Clock::now() + std::chrono::seconds(2);
-        while (!rec.progress.empty() && static_cast<int>(rec.progress.size()) <= o.horizon_steps &&
-               Clock::now() < progress_deadline) {
-          if (progress.take(drained, std::chrono::milliseconds(20))) keep_progress(drained);
-        }
+        EpisodeRecord rec = run_episode(task, arm, o.seed + static_cast<uint64_t>(trial), o.horizon_steps);
         successes += rec.success;
         records.push_back(rec);
         episodes_log << rec.to_json().dump() << std::endl;
@@ -270,6 +281,8 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_flag("--greedy", o.greedy, "--policy vla: argmax actions instead of sampling");
   cmd->add_option("--estimator", o.estimator, "--arms ttvla: progress estimator of the reward service; external: start none and wait for your own (docs/PROGRESS.md)")
       ->check(CLI::IsMember({"oracle", "external"}))->capture_default_str();
+  cmd->add_option("--lr", o.lr, "--arms ttvla: the learner's AdamW learning rate")
+      ->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();
