@@ -19,6 +19,7 @@
 #include "process.h"
 #include "ttvla/common/shutdown.h"
 #include "ttvla/dds/endpoint.h"
+#include "ttvla/dds/shm.h"
 #include "ttvla/policy/actor.h"
 
 namespace ttvla::cli {
@@ -106,6 +107,8 @@ void run_eval(const EvalOptions& o) {
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
   std::filesystem::create_directories(o.out + "/logs");
+  // Data-sharing pools of killed processes stay in /dev/shm; remove those (live ones are kept).
+  dds::clean_shared_memory();
 
   // Each run gets its own DDS domain unless told otherwise, so concurrent runs never cross-talk.
   const int domain = o.domain >= 0 ? o.domain
@@ -209,6 +212,8 @@ void run_eval(const EvalOptions& o) {
     bool done = false;
     while (!done) {
       check_services();
+      if (shutdown_requested())
+        throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
       if (Clock::now() - started > std::chrono::duration<double>(o.episode_timeout_s)) {
         rec.reason = "no final status within " + std::to_string(o.episode_timeout_s) + " s";
         break;

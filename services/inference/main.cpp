@@ -175,9 +175,10 @@ class InferenceService {
       }
       apply_pending();
     }
-    if (adapter_version_ < due && ++adapter_timeouts_ <= 5)
-      spdlog::warn("episode {} step {}: adapter version {} is due but not here after {} ms; acting with version {}",
-                   episode_, step, due, options_.adapter_wait_ms, adapter_version_);
+    if (adapter_version_ < due && (++adapter_timeouts_ <= 5 || adapter_timeouts_ % 100 == 0))
+      spdlog::warn("episode {} step {}: adapter version {} is due but not here after {} ms; acting with version {} "
+                   "({} such waits so far)", episode_, step, due, options_.adapter_wait_ms, adapter_version_,
+                   adapter_timeouts_);
   }
 
   void handle(const msg::Observation& obs, Clock::time_point received) {
