@@ -18,8 +18,12 @@
       <!-- Shared memory between processes of one host. The builtin SHM segment is 512 KiB and
            a 921,600-byte frame over it is lossy and slow (p50 11 ms); a 16 MiB segment holds ~17
            frames in flight per participant. Messages are fragmented to the UDP limit anyway
-           (the participant uses the smallest maxMessageSize of its transports); frames between
-           processes of one host normally bypass the transport through data sharing. -->
+           (the participant uses the smallest maxMessageSize of its transports).
+           Data sharing is OFF on every topic: with Fast DDS 2.9.1 it lost samples of the
+           lockstep loop now and then (an observation whose action never came; a progress writer
+           that refused every write after ~32 samples), in about 1 of 5 runs of the four-process
+           system tests, and in 0 of 6 with it off. The SHM transport keeps a frame well under
+           the 1 ms target; see docs/RESULTS.md for the figures. -->
       <transport_descriptor>
         <transport_id>ttvla_shm</transport_id>
         <type>SHM</type>
@@ -84,9 +88,8 @@
 
     <!-- ttvla/observation, lockstep: every frame must arrive (the sim waits for the action of
          each one), so RELIABLE; KEEP_LAST 8 bounds memory and never blocks the sim on a slow
-         recorder. Data sharing AUTOMATIC: the bounded Observation type is delivered through a
-         per-writer shared-memory pool (8 x 922 kB) when both ends are on one host without
-         security, and through the transports otherwise. -->
+         recorder. Data sharing OFF (see the transport comment above): frames go over SHM on one
+         host and UDP between hosts. -->
     <data_writer profile_name="observation_lockstep">
       <topic>
         <historyQos>
@@ -114,7 +117,7 @@
           <kind>SYNCHRONOUS</kind>
         </publishMode>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -140,7 +143,7 @@
           <kind>VOLATILE</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -174,7 +177,7 @@
           <kind>SYNCHRONOUS</kind>
         </publishMode>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -200,7 +203,7 @@
           <kind>VOLATILE</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -230,7 +233,7 @@
           <kind>VOLATILE</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_writer>
@@ -255,7 +258,7 @@
           <kind>VOLATILE</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_reader>
@@ -282,7 +285,7 @@
           <kind>VOLATILE</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_writer>
@@ -307,7 +310,7 @@
           <kind>VOLATILE</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_reader>
@@ -315,8 +318,8 @@
     <!-- ttvla/lora_delta: each sample is a complete adapter, so only the newest matters, and an
          inference service that starts (or restarts) late must get it at once:
          RELIABLE TRANSIENT_LOCAL KEEP_LAST 1. The type is unbounded (its size follows the
-         adapter), so AUTOMATIC data sharing turns itself off and the SHM/UDP transports carry
-         it; the history reallocates for large adapters. -->
+         adapter), so data sharing could not carry it anyway; the SHM/UDP transports do, and the
+         history reallocates for large adapters. -->
     <data_writer profile_name="lora_delta">
       <topic>
         <historyQos>
@@ -344,7 +347,7 @@
           <kind>SYNCHRONOUS</kind>
         </publishMode>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -370,7 +373,7 @@
           <kind>TRANSIENT_LOCAL</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
       <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
@@ -400,7 +403,7 @@
           <kind>TRANSIENT_LOCAL</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_writer>
@@ -425,7 +428,7 @@
           <kind>TRANSIENT_LOCAL</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_reader>
@@ -453,7 +456,7 @@
           <kind>TRANSIENT_LOCAL</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_writer>
@@ -478,7 +481,7 @@
           <kind>TRANSIENT_LOCAL</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_reader>
@@ -506,7 +509,7 @@
           <kind>VOLATILE</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_writer>
@@ -531,7 +534,7 @@
           <kind>VOLATILE</kind>
         </durability>
         <data_sharing>
-          <kind>AUTOMATIC</kind>
+          <kind>OFF</kind>
         </data_sharing>
       </qos>
     </data_reader>

@@ -83,7 +83,10 @@ inline int isolate_dds(const std::string& partition_prefix) {
   const char* base = std::getenv("TTVLA_DOMAIN_BASE");
   const int domain = (base ? std::atoi(base) : 40) + 1 + static_cast<int>(getpid() % 50);
   setenv("TTVLA_DOMAIN", std::to_string(domain).c_str(), 1);
-  setenv("TTVLA_PARTITION", (partition_prefix + "-" + std::to_string(getpid())).c_str(), 1);
+  // A partition per call: the services of an earlier test in this process may still be known to
+  // DDS (lease 3 s) after they exited, and must not match the next test's endpoints.
+  static int calls = 0;
+  setenv("TTVLA_PARTITION", (partition_prefix + "-" + std::to_string(getpid()) + "-" + std::to_string(++calls)).c_str(), 1);
   return domain;
 }
 

@@ -81,6 +81,17 @@ bool take_answer(ttvla::dds::Reader<msg::Action>& actions, uint64_t episode, uin
   return false;
 }
 
+// Sends `obs` until its answer comes: right after discovery the service's action writer may not
+// have matched this reader yet (matching is per side), and an action written then is lost.
+bool ask(ttvla::dds::Writer<msg::Observation>& observations, ttvla::dds::Reader<msg::Action>& actions,
+         const msg::Observation& obs, msg::Action& out) {
+  for (int attempt = 0; attempt < 40; ++attempt) {
+    if (!observations.write(obs)) return false;
+    if (take_answer(actions, obs.episode_id(), obs.step(), out, 500ms)) return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 TEST_F(InferenceServiceTest, ServesRejectsAndAppliesAdaptersThroughDds) {
@@ -106,8 +117,7 @@ TEST_F(InferenceServiceTest, ServesRejectsAndAppliesAdaptersThroughDds) {
 
   ASSERT_TRUE(commands.write(start(1, 5)));
   msg::Action a;
-  ASSERT_TRUE(observations.write(observation(1, 0)));
-  ASSERT_TRUE(take_answer(actions, 1, 0, a));
+  ASSERT_TRUE(ask(observations, actions, observation(1, 0), a));
   EXPECT_EQ(a.adapter_version(), 0u);
   EXPECT_LT(a.logp(), 0.0f);
   for (int d = 0; d < 7; ++d) EXPECT_TRUE(std::isfinite(a.action()[d]));

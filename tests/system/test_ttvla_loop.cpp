@@ -46,7 +46,7 @@ class TtvlaLoop : public ::testing::Test {
 
   EpisodeTrace run_episode(ttvla::dds::Writer<msg::EpisodeCommand>& commands, ttvla::dds::Reader<msg::Action>& actions,
                            ttvla::dds::Reader<msg::EpisodeStatus>& statuses, uint64_t id, uint64_t seed,
-                           uint32_t horizon) {
+                           uint32_t horizon, bool warm_up = false) {
     EpisodeTrace trace;
     trace.tokens.resize(horizon);
     trace.adapter_version.assign(horizon, ~0u);
@@ -63,7 +63,7 @@ class TtvlaLoop : public ::testing::Test {
           trace.logp[a.step()] = a.logp();
         }
       if (statuses.take(s, 20ms) && s.episode_id() == id && (s.state() == msg::FINISHED || s.state() == msg::FAILED)) {
-        EXPECT_EQ(s.state(), msg::FINISHED) << s.reason().to_string();
+        if (!warm_up) EXPECT_EQ(s.state(), msg::FINISHED) << s.reason().to_string();
         trace.finished = true;
       }
     }
@@ -97,6 +97,9 @@ TEST_F(TtvlaLoop, LockstepUsesTheDueAdapterAndRepeatsBitForBit) {
   ASSERT_TRUE(learner.wait_for_log("ready on domain", 60s)) << learner.log();
 
   const uint32_t horizon = 26, k = 8;
+  // A warm-up episode, as `ttvla eval` runs one: writers that matched a reader a moment after the
+  // reader matched them would lose the first samples of the first episode.
+  run_episode(commands, actions, statuses, 10, 1, k + 1, /*warm_up=*/true);
   const EpisodeTrace first = run_episode(commands, actions, statuses, 11, 7, horizon);
   const EpisodeTrace second = run_episode(commands, actions, statuses, 12, 7, horizon);
   ASSERT_TRUE(first.finished && second.finished);
@@ -129,8 +132,10 @@ TEST_F(TtvlaLoop, AnyProcessPublishingProgressReplacesTheRewardService) {
   ASSERT_TRUE(progress.wait_for_matched(1, 30s));
   ASSERT_TRUE(learner.wait_for_log("ready on domain", 60s)) << learner.log();
   const uint32_t horizon = 17;
+  run_episode(commands, actions, statuses, 20, 1, 9, /*warm_up=*/true);  // see above
   const EpisodeTrace trace = run_episode(commands, actions, statuses, 21, 3, horizon);
   ASSERT_TRUE(trace.finished);
+  ASSERT_NE(trace.adapter_version[0], ~0u) << "sim:\n" << sim.log() << "\ninference:\n" << inference.log();
   for (uint32_t t = 0; t < horizon; ++t) EXPECT_EQ(trace.adapter_version[t], t / 8) << "step " << t;
   msg::Progress p;
   ASSERT_TRUE(progress.take(p, 5s));

@@ -106,13 +106,15 @@ TEST_F(Profiles, EveryTopicSetsTheContractQosOnBothSides) {
   }
 }
 
-TEST_F(Profiles, DataSharingIsAutomaticOnHotPathTopics) {
+// Data sharing lost lockstep samples with Fast DDS 2.9.1 (deploy/ttvla_profiles.xml): it is
+// off on every topic, the hot path ones included.
+TEST_F(Profiles, DataSharingIsOffOnHotPathTopics) {
   for (const char* name : {profile::kObservationLockstep, profile::kObservationRealtime, profile::kAction,
                            profile::kProgress, profile::kSimState}) {
     SCOPED_TRACE(name);
     eprosima::fastrtps::PublisherAttributes w;
     ASSERT_EQ(XMLProfileManager::fillPublisherAttributes(name, w), XMLP_ret::XML_OK);
-    EXPECT_EQ(w.qos.data_sharing.kind(), fdds::AUTO);
+    EXPECT_EQ(w.qos.data_sharing.kind(), fdds::OFF);
   }
 }
 
