@@ -274,7 +274,8 @@ void run_eval(const EvalOptions& o) {
     groups.emplace_back(group, suite.resolve_suite(group));
   write_eval_report(o.out, report_header(o), tasks, arms, records, groups, o.update_interval);
   print_table(tasks, arms, records);
-  std::printf("\nwrote %s/results.json (%zu episodes)\n", o.out.c_str(), records.size());
+  std::printf("\nwrote %s/results.json (%zu episodes), results.csv, results.md (Table 1 layout) and plots\n",
+              o.out.c_str(), records.size());
 }
 
 void add_eval_options(CLI::App* cmd, EvalOptions& o) {
