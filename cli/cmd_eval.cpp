@@ -107,6 +107,9 @@ void run_eval(const EvalOptions& o) {
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
   std::filesystem::create_directories(o.out + "/logs");
+  const std::string log_path = o.out + "/episodes.jsonl";
+  if (!o.resume && std::filesystem::exists(log_path) && std::filesystem::file_size(log_path) > 0)
+    throw std::invalid_argument(o.out + " already has episodes: pass --resume to continue that run, or another --out");
   // Data-sharing pools of killed processes stay in /dev/shm; remove those (live ones are kept).
   dds::clean_shared_memory();
 
@@ -167,9 +170,6 @@ void run_eval(const EvalOptions& o) {
   }
 
   // --resume: episodes already on record are not run again (matched by task, arm and seed).
-  const std::string log_path = o.out + "/episodes.jsonl";
-  if (!o.resume && std::filesystem::exists(log_path) && std::filesystem::file_size(log_path) > 0)
-    throw std::invalid_argument(o.out + " already has episodes: pass --resume to continue that run, or another --out");
   std::vector<EpisodeRecord> records = o.resume ? read_episode_records(log_path) : std::vector<EpisodeRecord>{};
   auto on_record = [&](const std::string& task, const std::string& arm, uint64_t seed) {
     for (const auto& r : records)
