@@ -36,10 +36,10 @@ std::string Actor::check(const uint8_t* rgb, int width, int height, const float*
   return model_.check_input({rgb, width, height, proprio, &start_token}, expected_width, expected_height);
 }
 
-const std::vector<int32_t>& Actor::encode_instruction(const std::string& text) {
+const std::vector<int32_t>& Actor::encode_instruction(std::string_view text) {
   if (text != cached_text_ || cached_tokens_.empty()) {
     cached_text_ = text;
-    model_.tokenizer.encode(text, cached_tokens_);
+    model_.tokenizer.encode(cached_text_, cached_tokens_);
   }
   return cached_tokens_;
 }
@@ -48,7 +48,7 @@ std::vector<std::string> Actor::unknown_words(const std::string& text) const {
   return model_.tokenizer.unknown_words(text);
 }
 
-ActResult Actor::act(const uint8_t* rgb, int width, int height, const float* proprio, const std::string& instruction,
+ActResult Actor::act(const uint8_t* rgb, int width, int height, const float* proprio, std::string_view instruction,
                      uint32_t step) {
   batch_[0] = {rgb, width, height, proprio, &encode_instruction(instruction)};
   model_.forward(batch_, ws_);

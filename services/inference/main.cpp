@@ -19,6 +19,7 @@
 #include <map>
 #include <mutex>
 #include <optional>
+#include <string_view>
 
 #include "ttvla/bridge/lora_messages.h"
 #include "ttvla/common/log.h"
@@ -182,15 +183,16 @@ class InferenceService {
   }
 
   void handle(const msg::Observation& obs, Clock::time_point received) {
-    const std::string where = "observation (episode " + std::to_string(obs.episode_id()) + ", step " +
-                              std::to_string(obs.step()) + ")";
     const std::string reason = actor_.check(obs.pixels().data(), static_cast<int>(obs.width()),
                                             static_cast<int>(obs.height()), obs.proprio().data(), options_.frame_w,
                                             options_.frame_h);
-    if (!reason.empty()) return bad_observations_.count("bad_input", where + ": " + reason);
+    if (!reason.empty())
+      return bad_observations_.count("bad_input", "observation (episode " + std::to_string(obs.episode_id()) +
+                                                      ", step " + std::to_string(obs.step()) + "): " + reason);
+    const std::string_view instruction(obs.instruction().c_str());  // no copy per step
     if (obs.episode_id() != episode_) {
       start_episode(obs.episode_id());
-      const std::string text = obs.instruction().to_string();
+      const std::string text(instruction);
       const auto unknown = actor_.unknown_words(text);
       if (!unknown.empty()) {
         std::string words;
@@ -203,7 +205,7 @@ class InferenceService {
     wait_for_due_adapter(obs.step());
     const policy::ActResult r = actor_.act(obs.pixels().data(), static_cast<int>(obs.width()),
                                            static_cast<int>(obs.height()), obs.proprio().data(),
-                                           obs.instruction().to_string(), obs.step());
+                                           instruction, obs.step());
     msg::Action& a = actions_.sample();
     a.episode_id(obs.episode_id());
     a.step(obs.step());

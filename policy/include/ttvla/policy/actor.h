@@ -11,6 +11,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "ttvla/policy/model.h"
@@ -51,11 +52,11 @@ class Actor {
                     int expected_height = 0) const;
   // The tokens of an instruction (cached: the instruction of an episode rarely changes), and
   // the words the tokenizer has never seen in training (reported, never an error).
-  const std::vector<int32_t>& encode_instruction(const std::string& text);
+  const std::vector<int32_t>& encode_instruction(std::string_view text);
   std::vector<std::string> unknown_words(const std::string& text) const;
 
   // One action for step `step` of the current episode. The input must pass check().
-  ActResult act(const uint8_t* rgb, int width, int height, const float* proprio, const std::string& instruction,
+  ActResult act(const uint8_t* rgb, int width, int height, const float* proprio, std::string_view instruction,
                 uint32_t step);
 
   // Replaces the adapter. Throws std::invalid_argument (naming `source`) if it is for another base
