@@ -45,7 +45,7 @@ std::string TestTimeLearner::check_observation(const policy::VlaInput& input) co
 }
 
 Verdict TestTimeLearner::add_observation(uint64_t episode_id, uint32_t step, const policy::VlaInput& input) {
-  if (buffer_.episode() != episode_id || buffer_.is_old_episode(episode_id))
+  if (buffer_.episode() != episode_id)
     return buffer_.add(ObservationPart{episode_id, step, 0});  // the buffer's verdict, no trunk run
   const ObservationHandle handle = ppo_model_.add_observation(input);
   return buffer_.add(ObservationPart{episode_id, step, handle});

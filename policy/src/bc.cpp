@@ -220,17 +220,10 @@ void BcTrainer::resume(const std::string& path) {
                                 meta("bc.total_steps") + " steps)");
   const int step = std::stoi(meta("bc.step"));
   CompactVla loaded = CompactVla::from_safetensors(st, path);
-  // Copy weights and statistics in place: params_ point into model_'s buffers.
-  model_.embedding = loaded.embedding;
-  for (int i = 0; i < 4; ++i) model_.conv[i] = loaded.conv[i];
-  for (int i = 0; i < 3; ++i) model_.film[i] = loaded.film[i];
-  model_.fc1 = loaded.fc1;
-  model_.fc2 = loaded.fc2;
-  model_.head = loaded.head;
-  model_.actions = loaded.actions;
-  model_.tokenizer = loaded.tokenizer;
-  model_.proprio_mean = loaded.proprio_mean;
-  model_.proprio_std = loaded.proprio_std;
+  if (loaded.config().to_json() != model_.config().to_json())
+    throw std::invalid_argument(path + ": checkpoint of another architecture");
+  // Weights and statistics together; the parameter views and the optimiser are rebuilt below.
+  model_ = std::move(loaded);
   params_ = model_.base_params(total_grad_);
   AdamWConfig adam = optimizer_.config();
   optimizer_ = AdamW(adam, params_);
