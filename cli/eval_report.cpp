@@ -21,13 +21,16 @@ struct ArmStats {
   double rate() const { return episodes ? double(successes) / episodes : 0.0; }
 };
 
-// Paired comparison of two arms over the seeds both ran.
-nlohmann::json compare(const ArmStats& a, const ArmStats& b) {
-  std::vector<int> first, second;
+// Outcomes of two arms on the seeds both ran, appended pair by pair.
+void append_pairs(const ArmStats& a, const ArmStats& b, std::vector<int>& first, std::vector<int>& second) {
   for (const auto& [seed, s] : a.by_seed) {
     auto it = b.by_seed.find(seed);
     if (it != b.by_seed.end()) first.push_back(s), second.push_back(it->second);
   }
+}
+
+// Paired comparison of two arms' outcomes (same order).
+nlohmann::json compare(const std::vector<int>& first, const std::vector<int>& second) {
   const stats::PairedDifference d = stats::paired_difference(first, second);
   double base = 0;
   for (int s : first) base += s;
@@ -122,19 +125,18 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
     }
   // Paired comparisons of every later arm against the first, per task and pooled.
   for (size_t k = 1; k < arms.size(); ++k) {
-    ArmStats pooled_a, pooled_b;
+    std::vector<int> pooled_first, pooled_second;  // every task's pairs
     for (const auto& task : tasks) {
       auto a = by.find({task, arms[0]}), b = by.find({task, arms[k]});
       if (a == by.end() || b == by.end()) continue;
-      nlohmann::json c = compare(a->second, b->second);
+      std::vector<int> first, second;
+      append_pairs(a->second, b->second, first, second);
+      nlohmann::json c = compare(first, second);
       c["task"] = task, c["first"] = arms[0], c["second"] = arms[k];
       j["comparisons"].push_back(c);
-      // Pool with task-unique keys: the same seed in two tasks is two pairs.
-      const uint64_t salt = std::hash<std::string>{}(task);
-      for (const auto& [seed, s] : a->second.by_seed) pooled_a.by_seed[seed ^ salt] = s;
-      for (const auto& [seed, s] : b->second.by_seed) pooled_b.by_seed[seed ^ salt] = s;
+      append_pairs(a->second, b->second, pooled_first, pooled_second);
     }
-    nlohmann::json pooled = compare(pooled_a, pooled_b);
+    nlohmann::json pooled = compare(pooled_first, pooled_second);
     pooled["task"] = "pooled", pooled["first"] = arms[0], pooled["second"] = arms[k];
     j["comparisons"].push_back(pooled);
   }
