@@ -9,6 +9,7 @@
 
 #include <chrono>
 #include <map>
+#include <string_view>
 #include <thread>
 
 #include "ttvla/bridge/lora_messages.h"
@@ -86,49 +87,46 @@ class LearnerService {
     commands_by_episode_.erase(commands_by_episode_.begin(), commands_by_episode_.upper_bound(episode));
     learner_.begin_episode(episode, horizon, continual);
     ++episodes_;
-    rewards_ = 0, updates_ = 0, undone_at_start_ = learner_.updates_undone();
+    advantages_ = 0, updates_ = 0, undone_at_start_ = learner_.updates_undone();
     return true;
   }
 
   void finish_episode() {
     const auto& st = learner_.buffer_stats();
     spdlog::info("episode {}: {} updates (undone {}), sum of advantages {:.3f}; joined {} transitions, gaps {}",
-                 *learner_.episode(), updates_, learner_.updates_undone() - undone_at_start_, rewards_,
+                 *learner_.episode(), updates_, learner_.updates_undone() - undone_at_start_, advantages_,
                  st.transitions_joined, st.gaps);
     learner_.end_episode();
   }
 
-  void count(learner::Verdict v, const char* what, uint64_t episode, uint32_t step) {
+  // Counts (and logs the first few of) what the join did not use, by part and verdict.
+  static void count(learner::Verdict v, dds::RejectStats& part, uint64_t episode, uint32_t step) {
     if (v == learner::Verdict::accepted) return;
-    const std::string key = std::string(what) + ":" + learner::verdict_name(v);
-    if (++rejects_[key] <= 5)
-      spdlog::warn("{} (episode {}, step {}) not used: {}", what, episode, step, learner::verdict_name(v));
+    part.count({learner::verdict_name(v), "episode " + std::to_string(episode) + ", step " + std::to_string(step)});
   }
 
   void on_observation(const msg::Observation& o) {
-    const std::vector<int32_t>& tokens = instruction_tokens(o.instruction().to_string());
+    const std::vector<int32_t>& tokens = instruction_tokens(o.instruction().c_str());
     const policy::VlaInput in{o.pixels().data(), static_cast<int>(o.width()), static_cast<int>(o.height()),
                               o.proprio().data(), &tokens};
     const std::string why = learner_.check_observation(in);
-    if (!why.empty()) {
-      if (++rejects_["observation:bad_input"] <= 5)
-        spdlog::warn("observation (episode {}, step {}) rejected: {}", o.episode_id(), o.step(), why);
-      return;
-    }
-    if (!ensure_episode(o.episode_id())) return count(learner::Verdict::old_episode, "observation", o.episode_id(), o.step());
-    count(learner_.add_observation(o.episode_id(), o.step(), in), "observation", o.episode_id(), o.step());
+    if (!why.empty())
+      return bad_observations_.count({"bad_input", "episode " + std::to_string(o.episode_id()) + ", step " +
+                                                       std::to_string(o.step()) + ": " + why});
+    if (!ensure_episode(o.episode_id())) return count(learner::Verdict::old_episode, bad_observations_, o.episode_id(), o.step());
+    count(learner_.add_observation(o.episode_id(), o.step(), in), bad_observations_, o.episode_id(), o.step());
   }
 
   void on_action(const msg::Action& a) {
-    if (!ensure_episode(a.episode_id())) return count(learner::Verdict::old_episode, "action", a.episode_id(), a.step());
+    if (!ensure_episode(a.episode_id())) return count(learner::Verdict::old_episode, bad_actions_, a.episode_id(), a.step());
     learner::ActionPart part{a.episode_id(), a.step(), std::vector<uint8_t>(a.tokens().begin(), a.tokens().end()),
                              a.logp(), a.adapter_version()};
-    count(learner_.add_action(part), "action", a.episode_id(), a.step());
+    count(learner_.add_action(part), bad_actions_, a.episode_id(), a.step());
   }
 
   void on_progress(const msg::Progress& p) {
-    if (!ensure_episode(p.episode_id())) return count(learner::Verdict::old_episode, "progress", p.episode_id(), p.step());
-    count(learner_.add_progress({p.episode_id(), p.step(), p.progress()}), "progress", p.episode_id(), p.step());
+    if (!ensure_episode(p.episode_id())) return count(learner::Verdict::old_episode, bad_progress_, p.episode_id(), p.step());
+    count(learner_.add_progress({p.episode_id(), p.step(), p.progress()}), bad_progress_, p.episode_id(), p.step());
   }
 
   void publish_updates() {
@@ -136,8 +134,8 @@ class LearnerService {
     learner_.update(updates_out_);
     for (const learner::AdapterUpdate& u : updates_out_) {
       ++updates_;
-      for (Eigen::Index i = 0; i < u.stats.advantage.size(); ++i) rewards_ += u.stats.advantage[i];
-      if (!u.stats.applied && ++rejects_["update:undone"] <= 5)
+      advantages_ += u.stats.advantage.sum();
+      if (!u.stats.applied && learner_.updates_undone() <= 5)
         spdlog::warn("episode {}: update {} undone ({}); republishing the previous adapter", u.episode_id, u.version,
                      u.stats.skipped);
       msg::LoraDelta& d = delta_;
@@ -146,17 +144,21 @@ class LearnerService {
     }
   }
 
-  const std::vector<int32_t>& instruction_tokens(const std::string& text) {
+  const std::vector<int32_t>& instruction_tokens(std::string_view text) {
     if (text != cached_text_ || cached_tokens_.empty()) {
       cached_text_ = text;
-      learner_.model().tokenizer.encode(text, cached_tokens_);
+      learner_.model().tokenizer.encode(cached_text_, cached_tokens_);
     }
     return cached_tokens_;
   }
 
   std::string rejects_summary() const {
     std::string s;
-    for (const auto& [k, v] : rejects_) s += (s.empty() ? "" : ", ") + k + " " + std::to_string(v);
+    const std::pair<const char*, const dds::RejectStats*> parts[] = {
+        {"observation", &bad_observations_}, {"action", &bad_actions_}, {"progress", &bad_progress_}};
+    for (const auto& [name, part] : parts)
+      for (const auto& [reason, n] : part->by_reason())
+        s += (s.empty() ? "" : ", ") + std::string(name) + ":" + reason + " " + std::to_string(n);
     s += (s.empty() ? "" : ", ") + std::string("transport ") +
          std::to_string(observations_.reject_count() + actions_.reject_count() + progress_.reject_count());
     return s;
@@ -174,11 +176,11 @@ class LearnerService {
   msg::LoraDelta delta_;
   std::vector<learner::AdapterUpdate> updates_out_;
   std::map<uint64_t, msg::EpisodeCommand> commands_by_episode_;
-  std::map<std::string, uint64_t> rejects_;
+  dds::RejectStats bad_observations_{"observation"}, bad_actions_{"action"}, bad_progress_{"progress"};
   std::string cached_text_;
   std::vector<int32_t> cached_tokens_;
   uint64_t published_ = 0, episodes_ = 0, updates_ = 0, undone_at_start_ = 0;
-  double rewards_ = 0;
+  double advantages_ = 0;
 };
 
 }  // namespace
