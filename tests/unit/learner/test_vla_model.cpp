@@ -70,6 +70,12 @@ std::vector<Transition> make_batch(policy::CompactVla& model, const Observations
   return batch;
 }
 
+std::vector<ObservationHandle> add_all(VlaPpoModel& vla, const Observations& o) {
+  std::vector<ObservationHandle> handles;
+  for (const auto& in : o.inputs) handles.push_back(vla.add_observation(in));
+  return handles;
+}
+
 }  // namespace
 
 TEST(VlaPpoModel, StoredFeaturesGiveTheFullForwardsLogProbabilities) {
@@ -77,8 +83,7 @@ TEST(VlaPpoModel, StoredFeaturesGiveTheFullForwardsLogProbabilities) {
   policy::CompactVla model = make_model(rng);
   const Observations o = make_observations(model, 8, rng);
   VlaPpoModel vla(model, 16);
-  std::vector<ObservationHandle> handles;
-  for (const auto& in : o.inputs) handles.push_back(vla.add_observation(in));
+  const std::vector<ObservationHandle> handles = add_all(vla, o);
   const auto batch = make_batch(model, o, handles, rng);
   const Eigen::VectorXd logp = vla.log_prob(batch);
   for (size_t i = 0; i < batch.size(); ++i) EXPECT_EQ(logp[static_cast<Eigen::Index>(i)], batch[i].logp_old);
@@ -89,8 +94,7 @@ TEST(VlaPpoModel, APpoUpdateRaisesTheLikelihoodOfPositivelyAdvantagedActions) {
   policy::CompactVla model = make_model(rng);
   const Observations o = make_observations(model, 8, rng);
   VlaPpoModel vla(model, 16);
-  std::vector<ObservationHandle> handles;
-  for (const auto& in : o.inputs) handles.push_back(vla.add_observation(in));
+  const std::vector<ObservationHandle> handles = add_all(vla, o);
   const auto batch = make_batch(model, o, handles, rng);
   PpoUpdateConfig config;
   config.adam.lr = 1e-3f;
@@ -108,8 +112,7 @@ TEST(VlaPpoModel, EvictedObservationsAndBadTokensAreRefused) {
   policy::CompactVla model = make_model(rng);
   const Observations o = make_observations(model, 6, rng);
   VlaPpoModel vla(model, 4);
-  std::vector<ObservationHandle> handles;
-  for (const auto& in : o.inputs) handles.push_back(vla.add_observation(in));
+  const std::vector<ObservationHandle> handles = add_all(vla, o);
   EXPECT_FALSE(vla.holds(handles[1]));
   EXPECT_TRUE(vla.holds(handles[2]));
   auto batch = make_batch(model, o, {handles[0], handles[5]}, rng);

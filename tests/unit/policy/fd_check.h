@@ -8,6 +8,7 @@
 #include <cmath>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "ttvla/common/rng.h"
 #include "ttvla/policy/layers.h"
@@ -41,6 +42,33 @@ inline void expect_gradient_matches(const std::string& what, float* param, const
     EXPECT_LE(std::abs(numeric - ana), atol + rtol * std::max(std::abs(numeric), std::abs(ana)))
         << what << "[" << i << "]: numeric " << numeric << " analytic " << ana;
   }
+}
+
+// The derivative of loss along `dir` (normalised here) by central differences of step eps, against
+// the analytic one (grad . dir / |dir|): |num - ana| <= atol + rtol * |ana|. Every entry moves, so
+// it covers what sampling entries can miss. Returns the analytic derivative; restores `value`.
+inline double expect_directional_derivative(const std::string& what, float* value, const float* grad,
+                                            const std::vector<float>& dir, const std::function<double()>& loss,
+                                            double eps = 2e-3, double atol = 3e-3, double rtol = 2e-2) {
+  const size_t size = dir.size();
+  std::vector<float> saved(value, value + size);
+  double norm = 0.0, analytic = 0.0;
+  for (float d : dir) norm += double(d) * d;
+  norm = std::sqrt(norm);
+  for (size_t j = 0; j < size; ++j) analytic += grad[j] * dir[j] / norm;
+  for (size_t j = 0; j < size; ++j) value[j] = saved[j] + static_cast<float>(eps * dir[j] / norm);
+  const double up = loss();
+  for (size_t j = 0; j < size; ++j) value[j] = saved[j] - static_cast<float>(eps * dir[j] / norm);
+  const double down = loss();
+  std::copy(saved.begin(), saved.end(), value);
+  EXPECT_NEAR((up - down) / (2 * eps), analytic, atol + rtol * std::abs(analytic)) << what << " (directional)";
+  return analytic;
+}
+
+inline std::vector<float> random_direction(size_t size, Rng& rng) {
+  std::vector<float> dir(size);
+  for (auto& d : dir) d = static_cast<float>(rng.normal());
+  return dir;
 }
 
 // A smooth non-linear loss of a layer output: sum_ij r_ij (y_ij^2 / 2 + y_ij); dL/dy = r .* (y + 1).

@@ -2,6 +2,8 @@
 // bad configurations are refused. A tiny model and synthetic data keep it fast.
 #include <gtest/gtest.h>
 
+#include "../../support/small_vla.h"
+
 #include <filesystem>
 
 #include "ttvla/policy/bc.h"
@@ -11,14 +13,10 @@ using namespace ttvla::policy;
 
 namespace {
 
+// small_vla_config() at 32x24 with 8 channels throughout: room for the brightness signal.
 CompactVlaConfig tiny_config() {
-  CompactVlaConfig c;
-  c.image_w = 32;
-  c.image_h = 24;
-  c.channels = {8, 8, 8, 8};
-  c.embed_dim = 8;
-  c.hidden = 32;
-  c.tokenizer.buckets = 64;
+  CompactVlaConfig c = ttvla::testing::small_vla_config();
+  c.image_w = 32, c.image_h = 24, c.channels = {8, 8, 8, 8}, c.hidden = 32, c.tokenizer.buckets = 64;
   return c;
 }
 

@@ -96,22 +96,7 @@ TEST(CompactVla, LogProbGradientMatchesFiniteDifference) {
 
   for (const ParamRef& p : params) {
     // Directional derivative along a random unit direction: robust to float noise, covers every entry.
-    std::vector<float> dir(p.size), saved(p.value, p.value + p.size);
-    double norm = 0.0, analytic = 0.0;
-    for (auto& d : dir) {
-      d = static_cast<float>(rng.normal());
-      norm += d * d;
-    }
-    norm = std::sqrt(norm);
-    for (size_t j = 0; j < p.size; ++j) analytic += p.grad[j] * dir[j] / norm;
-    const double eps = 2e-3;
-    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] + static_cast<float>(eps * dir[j] / norm);
-    const double up = loss();
-    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] - static_cast<float>(eps * dir[j] / norm);
-    const double down = loss();
-    std::copy(saved.begin(), saved.end(), p.value);
-    const double numeric = (up - down) / (2 * eps);
-    EXPECT_NEAR(numeric, analytic, 3e-3 + 2e-2 * std::abs(analytic)) << p.name << " (directional)";
+    test::expect_directional_derivative(p.name, p.value, p.grad, test::random_direction(p.size, rng), loss);
 
     // The largest entries individually.
     std::vector<size_t> order(p.size);
@@ -166,21 +151,7 @@ TEST(CompactVla, BaseGradientMatchesFiniteDifference) {
   model.init_grad(grad);
   model.backward_log_prob(tokens, weight, ws, grad, /*train_base=*/true);
   for (const ParamRef& p : model.base_params(grad)) {
-    std::vector<float> dir(p.size), saved(p.value, p.value + p.size);
-    double norm = 0.0, analytic = 0.0;
-    for (auto& d : dir) {
-      d = static_cast<float>(rng.normal());
-      norm += d * d;
-    }
-    norm = std::sqrt(norm);
-    for (size_t j = 0; j < p.size; ++j) analytic += p.grad[j] * dir[j] / norm;
-    const double eps = 2e-3;
-    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] + static_cast<float>(eps * dir[j] / norm);
-    const double up = loss();
-    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] - static_cast<float>(eps * dir[j] / norm);
-    const double down = loss();
-    std::copy(saved.begin(), saved.end(), p.value);
-    EXPECT_NEAR((up - down) / (2 * eps), analytic, 3e-3 + 2e-2 * std::abs(analytic)) << p.name;
+    test::expect_directional_derivative(p.name, p.value, p.grad, test::random_direction(p.size, rng), loss);
   }
 }
 
@@ -381,7 +352,7 @@ TEST(CompactVla, LogProbGradientAtFullSizeDefaults) {
   for (const ParamRef& p : model.lora_params(grad)) {
     // Direction: the gradient's own plus a random one (unit each), so the derivative along it is
     // large (~|g| / sqrt 2) and still tests the components orthogonal to g.
-    std::vector<float> dir(p.size), saved(p.value, p.value + p.size);
+    std::vector<float> dir(p.size);
     double g_norm = 0.0, r_norm = 0.0;
     std::vector<double> r(p.size);
     for (size_t j = 0; j < p.size; ++j) {
@@ -392,20 +363,8 @@ TEST(CompactVla, LogProbGradientAtFullSizeDefaults) {
     g_norm = std::sqrt(g_norm);
     r_norm = std::sqrt(r_norm);
     ASSERT_GT(g_norm, 0.0) << p.name;
-    double norm = 0.0, analytic = 0.0;
-    for (size_t j = 0; j < p.size; ++j) {
-      dir[j] = static_cast<float>(p.grad[j] / g_norm + r[j] / r_norm);
-      norm += double(dir[j]) * dir[j];
-    }
-    norm = std::sqrt(norm);
-    for (size_t j = 0; j < p.size; ++j) analytic += p.grad[j] * dir[j] / norm;
-    const double eps = 2e-3;
-    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] + static_cast<float>(eps * dir[j] / norm);
-    const double up = loss();
-    for (size_t j = 0; j < p.size; ++j) p.value[j] = saved[j] - static_cast<float>(eps * dir[j] / norm);
-    const double down = loss();
-    std::copy(saved.begin(), saved.end(), p.value);
-    EXPECT_NEAR((up - down) / (2 * eps), analytic, 5e-3 + 2e-2 * std::abs(analytic)) << p.name;
+    for (size_t j = 0; j < p.size; ++j) dir[j] = static_cast<float>(p.grad[j] / g_norm + r[j] / r_norm);
+    const double analytic = test::expect_directional_derivative(p.name, p.value, p.grad, dir, loss, 2e-3, 5e-3);
     EXPECT_GT(std::abs(analytic), 0.5 * g_norm) << p.name;
   }
 }
