@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "ttvla/sim/dataset.h"
+#include "../support/scratch.h"
 
 TEST(Eval, ExpertRunsASuiteThroughDdsAndWritesResults) {
   const std::string out = ::testing::TempDir() + "ttvla-eval-" + std::to_string(getpid());
@@ -37,7 +38,7 @@ TEST(Eval, ExpertRunsASuiteThroughDdsAndWritesResults) {
 }
 
 TEST(Eval, UnknownSuiteIsAClearError) {
-  const std::string log = ::testing::TempDir() + "ttvla-eval-bad.log";
+  const std::string log = ttvla::test::scratch_path("eval-bad.log");
   const std::string cmd = std::string(TTVLA_BINARY_DIR) + "/bin/ttvla eval --policy expert --suite visoin --trials 1 --out /tmp/x > " + log + " 2>&1";
   EXPECT_NE(std::system(cmd.c_str()), 0);
   std::ifstream in(log);

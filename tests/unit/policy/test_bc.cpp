@@ -2,6 +2,7 @@
 // bad configurations are refused. A tiny model and synthetic data keep it fast.
 #include <gtest/gtest.h>
 
+#include "../../support/scratch.h"
 #include "../../support/small_vla.h"
 
 #include <filesystem>
@@ -81,7 +82,7 @@ TEST(BcTrainer, ResumedRunEqualsTheUninterruptedRun) {
   BcTrainer a(data, straight, cfg);
   while (a.step_index() < a.total_steps()) a.step();
 
-  const std::string ckpt = (std::filesystem::temp_directory_path() / "ttvla_bc_resume.safetensors").string();
+  const std::string ckpt = ttvla::test::scratch_path("bc_resume.safetensors");
   {
     CompactVla first_half = fresh_model(1);
     BcTrainer b(data, first_half, cfg);
@@ -100,7 +101,7 @@ TEST(BcTrainer, ResumedRunEqualsTheUninterruptedRun) {
 
 TEST(BcTrainer, ResumeRefusesACheckpointOfAnotherSchedule) {
   const BcData data = synthetic_data();
-  const std::string ckpt = (std::filesystem::temp_directory_path() / "ttvla_bc_other.safetensors").string();
+  const std::string ckpt = ttvla::test::scratch_path("bc_other.safetensors");
   CompactVla m = fresh_model(1);
   BcTrainer(data, m, small_bc()).save_checkpoint(ckpt);
   BcConfig other = small_bc();

@@ -8,6 +8,7 @@
 #include <set>
 
 #include "ttvla/sim/catalog.h"
+#include "../../support/scratch.h"
 
 using namespace ttvla::sim;
 namespace fs = std::filesystem;
@@ -20,7 +21,7 @@ const std::string kShipped = std::string(TTVLA_SOURCE_DIR) + "/assets/catalog.ya
 class ScratchCatalog {
  public:
   ScratchCatalog() {
-    dir_ = fs::path(::testing::TempDir()) / ("ttvla_catalog_" + std::to_string(counter_++));
+    dir_ = ttvla::test::scratch_path("catalog_" + std::to_string(counter_++));
     fs::create_directories(dir_);
     std::ofstream(dir_ / "thing.obj") << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
     std::ofstream(dir_ / "thing.png") << "not read by the catalog";

@@ -5,6 +5,7 @@
 #include <fstream>
 
 #include "ttvla/sim/dataset.h"
+#include "../../support/scratch.h"
 
 using namespace ttvla::sim;
 
@@ -33,7 +34,7 @@ DemoEpisode small_episode() {
 }  // namespace
 
 TEST(Dataset, EpisodeRoundTripsExactly) {
-  const std::string path = ::testing::TempDir() + "episode_rt.ttvd.zst";
+  const std::string path = ttvla::test::scratch_path("episode_rt.ttvd.zst");
   const DemoEpisode ep = small_episode();
   write_demo_episode(path, ep);
   const DemoEpisode back = read_demo_episode(path);
@@ -52,7 +53,7 @@ TEST(Dataset, EpisodeRoundTripsExactly) {
 }
 
 TEST(Dataset, ManifestRoundTrips) {
-  const std::string dir = ::testing::TempDir() + "dataset_manifest";
+  const std::string dir = ttvla::test::scratch_path("dataset_manifest");
   std::filesystem::create_directories(dir);
   write_demo_manifest(dir, 160, 120, {{"episode_000000.ttvd.zst", "training", "put a on b", "carrot", "yellow_plate", 7, 160, true}});
   uint32_t w = 0, h = 0;
@@ -66,7 +67,7 @@ TEST(Dataset, ManifestRoundTrips) {
 }
 
 TEST(Dataset, CorruptFilesGiveErrorsNamingThePath) {
-  const std::string garbage = ::testing::TempDir() + "garbage.ttvd.zst";
+  const std::string garbage = ttvla::test::scratch_path("garbage.ttvd.zst");
   std::ofstream(garbage) << "not zstd at all";
   try {
     read_demo_episode(garbage);
@@ -74,6 +75,6 @@ TEST(Dataset, CorruptFilesGiveErrorsNamingThePath) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find(garbage), std::string::npos) << e.what();
   }
-  EXPECT_THROW(read_demo_episode(::testing::TempDir() + "missing.ttvd.zst"), std::runtime_error);
-  EXPECT_THROW(read_demo_manifest(::testing::TempDir() + "no_such_dir", nullptr, nullptr), std::runtime_error);
+  EXPECT_THROW(read_demo_episode(ttvla::test::scratch_path("missing.ttvd.zst")), std::runtime_error);
+  EXPECT_THROW(read_demo_manifest(ttvla::test::scratch_path("no_such_dir"), nullptr, nullptr), std::runtime_error);
 }

@@ -8,6 +8,7 @@
 
 #include "ttvla/sim/catalog.h"
 #include "ttvla/sim/renderer.h"
+#include "../../support/scratch.h"
 
 using namespace ttvla::sim;
 namespace fs = std::filesystem;
@@ -46,7 +47,7 @@ CollisionShape shape_of(CollisionShape::Kind kind, double r, double len, char ax
 }
 
 std::string write_temp(const std::string& name, const std::string& text) {
-  const std::string path = (fs::path(::testing::TempDir()) / name).string();
+  const std::string path = ttvla::test::scratch_path(name);
   std::ofstream(path) << text;
   return path;
 }

@@ -8,6 +8,7 @@
 
 #include "ttvla/sim/catalog.h"
 #include "ttvla/sim/task_suite.h"
+#include "../../support/scratch.h"
 
 using namespace ttvla::sim;
 
@@ -30,7 +31,7 @@ std::set<std::string> ids_in(const std::vector<const Spec*>& specs) {
 }
 
 std::string write_temp(const std::string& name, const std::string& text) {
-  const std::string path = ::testing::TempDir() + name;
+  const std::string path = ttvla::test::scratch_path(name);
   std::ofstream(path) << text;
   return path;
 }
