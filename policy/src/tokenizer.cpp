@@ -148,16 +148,26 @@ ActionTokenizer::ActionTokenizer(const Action& low, const Action& high) : low_(l
 ActionTokenizer ActionTokenizer::fit(const std::vector<Action>& actions, double q_low, double q_high) {
   if (actions.empty()) throw std::invalid_argument("ActionTokenizer::fit: no actions");
   Action low, high;
-  std::vector<double> column(actions.size());
+  std::vector<double> column;
+  column.reserve(actions.size());
   for (int d = 0; d < kDims; ++d) {
     if (d == kGripperDim) {
       low[d] = -1.0f;
       high[d] = 1.0f;
       continue;
     }
-    for (size_t i = 0; i < actions.size(); ++i) column[i] = actions[i][d];
-    low[d] = static_cast<float>(percentile(column, q_low));
-    high[d] = static_cast<float>(percentile(column, q_high));
+    // Percentiles over the steps that move this dimension. Over all steps, a dimension the
+    // expert moves rarely (yaw turns in < 1% of steps; the others are mostly idle zeros) would
+    // collapse to a point and the policy could never move it. The range always contains 0.
+    column.clear();
+    for (const Action& a : actions)
+      if (std::abs(a[d]) > kStillEpsilon) column.push_back(a[d]);
+    if (column.empty()) {
+      low[d] = high[d] = 0.0f;  // never moves: a constant 0
+      continue;
+    }
+    low[d] = std::min(0.0f, static_cast<float>(percentile(column, q_low)));
+    high[d] = std::max(0.0f, static_cast<float>(percentile(column, q_high)));
   }
   return ActionTokenizer(low, high);
 }

@@ -56,14 +56,17 @@ class TtvlaLoop : public ::testing::Test {
     msg::Action a;
     msg::EpisodeStatus s;
     while (!trace.finished && std::chrono::steady_clock::now() < deadline) {
-      while (actions.try_take(a))
+      while (actions.try_take(a)) {
         if (a.episode_id() == id && a.step() < horizon) {
           for (int d = 0; d < 7; ++d) trace.tokens[a.step()][d] = a.tokens()[d];
           trace.adapter_version[a.step()] = a.adapter_version();
           trace.logp[a.step()] = a.logp();
         }
+      }
       if (statuses.take(s, 20ms) && s.episode_id() == id && (s.state() == msg::FINISHED || s.state() == msg::FAILED)) {
-        if (!warm_up) EXPECT_EQ(s.state(), msg::FINISHED) << s.reason().to_string();
+        if (!warm_up) {
+          EXPECT_EQ(s.state(), msg::FINISHED) << s.reason().to_string();
+        }
         trace.finished = true;
       }
     }

@@ -96,6 +96,31 @@ TEST(ActionTokenizer, FitsPercentilesAndRoundTripsWithinHalfABin) {
   for (int t = 0; t < ActionTokenizer::kBins; ++t) EXPECT_EQ(tok.encode(0, tok.decode(0, t)), t);
 }
 
+// The expert's yaw turns in under 1% of its steps and is 0 otherwise; over all steps its 1st..99th
+// percentiles would be the point 0, and no token could turn the gripper.
+TEST(ActionTokenizer, RarelyMovedDimensionKeepsItsRange) {
+  Rng rng(5);
+  std::vector<ActionTokenizer::Action> data(5000);
+  for (size_t i = 0; i < data.size(); ++i) {
+    auto& a = data[i];
+    a = {};
+    a[0] = i % 4 == 0 ? 0.0f : static_cast<float>(rng.uniform(-0.04, 0.04));  // idle a quarter of the time
+    if (i % 200 == 0) a[5] = (i / 200) % 2 ? 0.4f : -0.4f;                  // 0.5% of steps turn
+    a[6] = 1.0f;
+  }
+  const ActionTokenizer tok = ActionTokenizer::fit(data);
+  EXPECT_FLOAT_EQ(tok.low()[5], -0.4f);
+  EXPECT_FLOAT_EQ(tok.high()[5], 0.4f);
+  EXPECT_NEAR(tok.decode(5, tok.encode(5, 0.4f)), 0.4f, tok.bin_width(5));
+  EXPECT_NEAR(tok.decode(5, tok.encode(5, 0.0f)), 0.0f, tok.bin_width(5));
+  EXPECT_NEAR(tok.low()[0], -0.04f, 0.002f);  // the idle zeros do not shrink the range
+  EXPECT_NEAR(tok.high()[0], 0.04f, 0.002f);
+  // Never moved: the constant 0.
+  EXPECT_EQ(tok.low()[3], 0.0f);
+  EXPECT_EQ(tok.high()[3], 0.0f);
+  EXPECT_EQ(tok.decode(3, 17), 0.0f);
+}
+
 TEST(ActionTokenizer, ClampsOutsideTheRange) {
   ActionTokenizer::Action low{}, high{};
   low.fill(-0.05f);

@@ -66,7 +66,10 @@ class ActionTokenizer {
   // Identity normalisation ([-1, 1] on every dimension).
   ActionTokenizer();
   ActionTokenizer(const Action& low, const Action& high);
-  // low/high = the q_low and q_high percentiles of each dimension over `actions` (gripper: -1, 1).
+  // low/high = the q_low and q_high percentiles of each dimension over the actions that move it
+  // (|value| > kStillEpsilon), widened to contain 0; a dimension that never moves is the constant
+  // 0; the gripper is [-1, 1].
+  static constexpr float kStillEpsilon = 1e-6f;
   static ActionTokenizer fit(const std::vector<Action>& actions, double q_low = 0.01, double q_high = 0.99);
 
   int32_t encode(int dim, float value) const;
