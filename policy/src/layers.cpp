@@ -163,7 +163,8 @@ void SpatialSoftmax::forward(const Matrix& x, const ImageShape& shape, Matrix& k
   for (int n = 0; n < shape.n; ++n) {
     auto p = softmax.middleRows(n * hw, hw);
     const ChannelRow max = x.middleRows(n * hw, hw).colwise().maxCoeff();
-    p.array() = ((x.middleRows(n * hw, hw).rowwise() - max).array() * inv_t).exp();
+    p.array() = (x.middleRows(n * hw, hw).rowwise() - max).array() * inv_t;
+    p.array() = p.array().exp();  // in place on a contiguous block: Eigen's vectorised exp
     const ChannelRow inv_sum = p.colwise().sum().cwiseInverse();
     p.array().rowwise() *= inv_sum.array();
     // Expected coordinates: accumulate per image row (y) and per pixel column (x).

@@ -238,8 +238,12 @@ void CompactVla::preprocess(const std::vector<VlaInput>& batch, VlaWorkspace& ws
     ws.taps_in_w = iw;
     ws.taps_in_h = ih;
   }
-  ws.row_pass.resize(static_cast<size_t>(ih) * ow * 3);
   ws.image.resize(static_cast<Eigen::Index>(n) * oh * ow, 3);
+  if (iw % ow == 0 && ih % oh == 0 && iw / ow == ih / oh && iw / ow <= 16) {
+    box_downscale(batch, iw / ow, ws);
+    return;
+  }
+  ws.row_pass.resize(static_cast<size_t>(ih) * ow * 3);
   for (int s = 0; s < n; ++s) {
     const VlaInput& in = batch[s];
     assert(in.rgb && in.width == iw && in.height == ih);
@@ -273,6 +277,41 @@ void CompactVla::preprocess(const std::vector<VlaInput>& batch, VlaWorkspace& ws
         const float wk = w[k] * (2.0f / 255.0f);
         const float* src = ws.row_pass.data() + static_cast<size_t>(j0 + k) * ow * 3;
         for (int i = 0; i < ow * 3; ++i) dst[i] += wk * src[i];
+      }
+    }
+  }
+}
+
+// Area resize by an integer factor f (the 640x480 camera frame to 128x96 is f = 5; stored
+// 128x96 demonstrations are f = 1): each output pixel is the mean of an f x f block. Integer
+// sums (at most 16 * 16 * 255 < 2^16 per channel) vectorise well; this is the serving path.
+void CompactVla::box_downscale(const std::vector<VlaInput>& batch, int f, VlaWorkspace& ws) const {
+  const int ow = config_.image_w, oh = config_.image_h, iw = ow * f, row = iw * 3;
+  ws.column_sums.resize(static_cast<size_t>(row));
+  const float scale = 2.0f / (255.0f * static_cast<float>(f * f));
+  for (size_t s = 0; s < batch.size(); ++s) {
+    const uint8_t* rgb = batch[s].rgb;
+    float* out = ws.image.data() + s * static_cast<size_t>(oh) * ow * 3;
+    for (int y = 0; y < oh; ++y) {
+      uint16_t* sums = ws.column_sums.data();
+      const uint8_t* src = rgb + static_cast<size_t>(y) * f * row;
+      for (int i = 0; i < row; ++i) sums[i] = src[i];
+      for (int k = 1; k < f; ++k) {
+        const uint8_t* r = src + static_cast<size_t>(k) * row;
+        for (int i = 0; i < row; ++i) sums[i] = static_cast<uint16_t>(sums[i] + r[i]);
+      }
+      float* dst = out + static_cast<size_t>(y) * ow * 3;
+      for (int x = 0; x < ow; ++x) {
+        const uint16_t* p = sums + static_cast<size_t>(x) * f * 3;
+        uint32_t r = 0, g = 0, b = 0;
+        for (int k = 0; k < f; ++k) {
+          r += p[3 * k];
+          g += p[3 * k + 1];
+          b += p[3 * k + 2];
+        }
+        dst[3 * x] = static_cast<float>(r) * scale - 1.0f;
+        dst[3 * x + 1] = static_cast<float>(g) * scale - 1.0f;
+        dst[3 * x + 2] = static_cast<float>(b) * scale - 1.0f;
       }
     }
   }

@@ -13,6 +13,8 @@
 #include "fd_check.h"
 #include "ttvla/policy/model.h"
 
+#include <opencv2/imgproc.hpp>
+
 // Counting malloc for the steady-state test (glibc exports __libc_malloc; free stays glibc's).
 extern "C" void* __libc_malloc(size_t size);
 namespace {
@@ -298,6 +300,28 @@ TEST(CompactVla, FitProprioStandardises) {
   EXPECT_FLOAT_EQ(model.proprio_std[1], 1e-4f);  // constant: floored
   EXPECT_NEAR(model.proprio_std[7], 0.5f, 1e-6f);
   EXPECT_THROW(model.fit_proprio({{1.0f, 2.0f}}), std::invalid_argument);
+}
+
+// The model's downscale is OpenCV's INTER_AREA (what `ttvla collect` stores) mapped to [-1, 1]:
+// the integer-factor path (the camera's 640x480 and stored 128x96 frames) and the general one.
+TEST(CompactVla, DownscaleMatchesOpenCvInterArea) {
+  Rng rng(35);
+  CompactVla model;  // 128x96 input
+  for (const auto& [w, h] : std::vector<std::pair<int, int>>{{640, 480}, {128, 96}, {300, 200}}) {
+    std::vector<uint8_t> rgb(static_cast<size_t>(w) * h * 3);
+    for (auto& v : rgb) v = static_cast<uint8_t>(rng.below(256));
+    const std::array<float, 8> proprio{};
+    const std::vector<int32_t> tokens = {1};
+    VlaWorkspace ws;
+    model.forward({{rgb.data(), w, h, proprio.data(), &tokens}}, ws);
+    cv::Mat resized;
+    cv::resize(cv::Mat(h, w, CV_8UC3, rgb.data()), resized, cv::Size(128, 96), 0, 0, cv::INTER_AREA);
+    // OpenCV rounds its area average to uint8; compare in those units.
+    float worst = 0;
+    for (int i = 0; i < 128 * 96 * 3; ++i)
+      worst = std::max(worst, std::abs((ws.image.data()[i] + 1.0f) * 127.5f - resized.data[i]));
+    EXPECT_LE(worst, 0.5f + 1e-3f) << w << "x" << h;
+  }
 }
 
 TEST(CompactVla, CheckInputNamesTheProblem) {

@@ -74,6 +74,7 @@ struct VlaWorkspace {
   std::vector<int> tap_x_first, tap_x_offset, tap_x_count, tap_y_first, tap_y_offset, tap_y_count;
   std::vector<float> tap_x_weight, tap_y_weight;
   std::vector<float> row_pass;  // in_h x image_w x 3
+  std::vector<uint16_t> column_sums;  // integer-factor path: one input row's f-row sums
   Matrix image;                 // n*h*w x 3
   std::vector<float> augment_scratch;
   ImageShape shape[5];          // image, conv1..conv4 outputs
@@ -185,6 +186,7 @@ class CompactVla {
 
  private:
   void preprocess(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const;
+  void box_downscale(const std::vector<VlaInput>& batch, int factor, VlaWorkspace& ws) const;
   void forward_mlp(VlaWorkspace& ws) const;
   void forward_preprocessed(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const;
   void augment(const Augmentation& aug, int n, Rng& rng, VlaWorkspace& ws) const;
