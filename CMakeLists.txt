@@ -11,14 +11,42 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 
-# Numeric code is built with optimisation and a portable SIMD level (AVX2+FMA, x86-64-v3).
-# TTVLA_SIMD=native|x86-64-v3|x86-64 lets a user trade portability for speed; `ttvla bench`
-# reports what the choice buys.
-set(TTVLA_SIMD "x86-64-v3" CACHE STRING "SIMD level passed to -march (x86-64, x86-64-v3, native)")
+# Numeric code is built with optimisation and the widest SIMD level the build host runs:
+# TTVLA_SIMD=auto (default) picks x86-64-v4 (AVX-512) where the host has it, else x86-64-v3
+# (AVX2 + FMA), else x86-64. The policy's convolutions run ~1.9x faster at v4 than at v3 on these
+# machines (docs/RESULTS.md). Binaries for other machines (images, fleets) set the level
+# explicitly, e.g. -DTTVLA_SIMD=x86-64-v3; a binary started on a CPU without its level stops
+# with that advice (common/src/simd_guard.cpp) instead of dying on an illegal instruction.
+set(TTVLA_SIMD "auto" CACHE STRING "SIMD level passed to -march (auto, x86-64, x86-64-v3, x86-64-v4, native)")
+if(TTVLA_SIMD STREQUAL "auto")
+  include(CheckCXXSourceRuns)
+  check_cxx_source_runs([[
+    int main() {
+      __builtin_cpu_init();
+      return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
+             __builtin_cpu_supports("avx512cd") && __builtin_cpu_supports("avx512dq") &&
+             __builtin_cpu_supports("avx512vl") ? 0 : 1;
+    }]] TTVLA_HOST_HAS_X86_64_V4)
+  check_cxx_source_runs([[
+    int main() {
+      __builtin_cpu_init();
+      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? 0 : 1;
+    }]] TTVLA_HOST_HAS_X86_64_V3)
+  if(TTVLA_HOST_HAS_X86_64_V4)
+    set(TTVLA_SIMD_LEVEL x86-64-v4)
+  elseif(TTVLA_HOST_HAS_X86_64_V3)
+    set(TTVLA_SIMD_LEVEL x86-64-v3)
+  else()
+    set(TTVLA_SIMD_LEVEL x86-64)
+  endif()
+else()
+  set(TTVLA_SIMD_LEVEL ${TTVLA_SIMD})
+endif()
+message(STATUS "ttvla SIMD level: -march=${TTVLA_SIMD_LEVEL} (TTVLA_SIMD=${TTVLA_SIMD})")
 # The flags apply to every target, not only the numeric ones: Eigen's fixed-size types change
-# alignment (16 vs 32 bytes) with the SIMD level, so a struct holding one (Env, Camera, ...) would
-# have a different layout in a translation unit built without them (an ODR/ABI break).
-set(TTVLA_NUMERIC_FLAGS -O3 -march=${TTVLA_SIMD})
+# alignment (16, 32 or 64 bytes) with the SIMD level, so a struct holding one (Env, Camera, ...)
+# would have a different layout in a translation unit built without them (an ODR/ABI break).
+set(TTVLA_NUMERIC_FLAGS -O3 -march=${TTVLA_SIMD_LEVEL})
 # Designated initializers leave defaulted members out on purpose: no missing-initializer noise.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers ${TTVLA_NUMERIC_FLAGS})
 

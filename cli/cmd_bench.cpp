@@ -89,11 +89,7 @@ void run_bench_sim(const BenchOptions& o) {
   j["bench"] = "sim";
   j["frame_memcpy_us"] = measure_frame_memcpy_us();
   j["eigen_sgemm_256_gflops"] = measure_sgemm_gflops();
-#if defined(__AVX2__)
-  j["simd"] = "avx2+fma (x86-64-v3 or higher)";
-#else
-  j["simd"] = "sse2 (x86-64)";
-#endif
+  j["simd"] = TTVLA_SIMD_LEVEL;
 
   // Physics alone: expert episodes without rendering.
   {

@@ -115,6 +115,7 @@ void run_bench_policy(const std::string& json_path, int iterations) {
 
   nlohmann::json j;
   j["threads"] = 1;
+  j["simd"] = TTVLA_SIMD_LEVEL;
   j["iterations"] = iterations;
   j["forward_ms_p50"] = percentile(forward_ms, 0.5);
   j["forward_ms_p90"] = percentile(forward_ms, 0.9);

@@ -1,6 +1,9 @@
-// `ttvla collect`: scripted-expert demonstrations of a suite into a dataset folder (dataset.h).
-// The expert can be perturbed DART-style: Gaussian noise is added to the executed translation
-// while the label stays the expert's own action, so the data shows recoveries.
+// `ttvla collect`: episodes of a suite into a dataset folder (dataset.h), each step labelled with
+// the scripted expert's action and the staged progress. The executed action is the expert's,
+// optionally perturbed DART-style (Gaussian noise on the translation, so the data shows
+// recoveries), or the compact VLA's (--policy vla): DAgger-style rollouts, with the states the
+// policy itself reaches, its failures included, labelled by the expert. Both feed behaviour
+// cloning and the learned progress estimator.
 #include <opencv2/imgproc.hpp>
 
 #include <filesystem>
@@ -9,6 +12,7 @@
 
 #include "commands.h"
 #include "ttvla/common/rng.h"
+#include "ttvla/policy/actor.h"
 #include "ttvla/sim/dataset.h"
 #include "ttvla/sim/env.h"
 
@@ -32,6 +36,9 @@ struct CollectOptions {
   std::string out;
   std::string frame_size = "128x96";  // the compact VLA's input size (640x480 / 5)
   double action_noise_m = 0.0;
+  std::string policy = "expert";  // who acts: expert or vla (labels are always the expert's)
+  std::string weights = policy::default_model_path();
+  float temperature = 1.0f;
 };
 
 void run_collect(const CollectOptions& o) {
@@ -45,6 +52,14 @@ void run_collect(const CollectOptions& o) {
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
   std::filesystem::create_directories(o.out);
 
+  std::unique_ptr<policy::Actor> actor;
+  if (o.policy == "vla") {
+    policy::ActorConfig config;
+    config.temperature = o.temperature;
+    config.sampling_seed = o.seed;
+    actor = std::make_unique<policy::Actor>(policy::CompactVla::load(o.weights), config);
+  }
+
   sim::Env env(catalog, suite);
   cv::Mat small(fh, fw, CV_8UC3);
   std::vector<sim::DemoEpisodeInfo> infos;
@@ -55,6 +70,7 @@ void run_collect(const CollectOptions& o) {
     const uint64_t seed = o.seed + static_cast<uint64_t>(i);
     env.reset(task, seed);
     Rng noise = Rng(seed).fork(7);
+    if (actor) actor->start_episode(seed);
     sim::ScriptedExpert expert;
     sim::DemoEpisode ep;
     ep.frame_width = fw;
@@ -73,7 +89,13 @@ void run_collect(const CollectOptions& o) {
       s.stage = check.success ? 3 : (grasped && check.xy_distance_m <= check.xy_limit_m) ? 2 : grasped ? 1 : 0;
       const sim::Action label = expert.act(env.expert_input());
       s.expert_phase = phase_index(expert.phase());
+      s.progress = static_cast<float>(env.staged_progress());
       sim::Action executed = label;
+      if (actor) {
+        const policy::ActResult a = actor->act(full.data, env.width(), env.height(), s.proprio.data(),
+                                               env.instruction(), static_cast<uint32_t>(ep.steps.size()));
+        for (int d = 0; d < sim::kActionDims; ++d) executed.values[d] = a.action[d];
+      }
       for (int d = 0; d < 3; ++d) executed.values[d] += noise.normal(0.0, o.action_noise_m);
       for (int d = 0; d < 7; ++d) {
         s.expert_action[d] = static_cast<float>(label.values[d]);
@@ -100,7 +122,7 @@ void run_collect(const CollectOptions& o) {
 
 void add_collect_command(CLI::App& app) {
   auto opts = std::make_shared<CollectOptions>();
-  CLI::App* cmd = app.add_subcommand("collect", "collect scripted-expert demonstrations into a dataset");
+  CLI::App* cmd = app.add_subcommand("collect", "collect expert-labelled episodes (expert or VLA acting) into a dataset");
   opts->files.add_options(cmd);
   cmd->add_option("--suite", opts->suite, "suite or task id")->capture_default_str();
   cmd->add_option("--episodes", opts->episodes, "number of episodes")->capture_default_str();
@@ -108,6 +130,11 @@ void add_collect_command(CLI::App& app) {
   cmd->add_option("--out", opts->out, "dataset folder")->required();
   cmd->add_option("--frame-size", opts->frame_size, "stored frame size WxH (resized from 640x480)")->capture_default_str();
   cmd->add_option("--action-noise", opts->action_noise_m, "DART noise std on executed translation (m)")->capture_default_str();
+  cmd->add_option("--policy", opts->policy, "who acts: the expert, or the compact VLA (labels stay the expert's)")
+      ->check(CLI::IsMember({"expert", "vla"}))
+      ->capture_default_str();
+  cmd->add_option("--weights", opts->weights, "--policy vla: base weights")->capture_default_str();
+  cmd->add_option("--temperature", opts->temperature, "--policy vla: sampling temperature")->capture_default_str();
   cmd->callback([opts] { run_collect(*opts); });
 }
 

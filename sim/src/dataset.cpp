@@ -7,13 +7,14 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <stdexcept>
 
 namespace ttvla::sim {
 namespace {
 
 constexpr char kMagic[4] = {'T', 'T', 'V', 'D'};
-constexpr uint32_t kVersion = 1;
+constexpr uint32_t kVersion = 2;
 constexpr int kZstdLevel = 3;
 
 template <typename T>
@@ -63,6 +64,7 @@ void write_demo_episode(const std::string& path, const DemoEpisode& ep) {
     for (float v : s.object_position_m) put(raw, v);
     put(raw, s.stage);
     put(raw, s.expert_phase);
+    put(raw, s.progress);
   }
   std::vector<uint8_t> packed(ZSTD_compressBound(raw.size()));
   const size_t n = ZSTD_compress(packed.data(), packed.size(), raw.data(), raw.size(), kZstdLevel);
@@ -88,9 +90,10 @@ DemoEpisode read_demo_episode(const std::string& path) {
   c.read(magic, 4);
   if (std::memcmp(magic, kMagic, 4) != 0) throw std::runtime_error("demo episode " + path + ": bad magic at byte 0");
   const uint32_t version = c.get<uint32_t>();
-  if (version != kVersion)
-    throw std::runtime_error("demo episode " + path + ": version " + std::to_string(version) + " at byte 4, expected 1");
+  if (version != 1 && version != kVersion)
+    throw std::runtime_error("demo episode " + path + ": version " + std::to_string(version) + " at byte 4, expected 1 or 2");
   DemoEpisode ep;
+  ep.has_progress = version >= 2;
   ep.frame_width = c.get<uint32_t>();
   ep.frame_height = c.get<uint32_t>();
   const uint32_t steps = c.get<uint32_t>();
@@ -109,6 +112,10 @@ DemoEpisode read_demo_episode(const std::string& path) {
     c.read(s.object_position_m.data(), sizeof(float) * s.object_position_m.size());
     s.stage = c.get<uint8_t>();
     s.expert_phase = c.get<uint8_t>();
+    s.progress = ep.has_progress ? c.get<float>() : std::numeric_limits<float>::quiet_NaN();
+    if (ep.has_progress && !(s.progress >= 0.0f && s.progress <= 1.0f))
+      throw std::runtime_error("demo episode " + path + ": progress " + std::to_string(s.progress) + " at byte " +
+                               std::to_string(c.offset - 4) + " is not in [0, 1]");
   }
   if (c.offset != raw.size())
     throw std::runtime_error("demo episode " + path + ": " + std::to_string(raw.size() - c.offset) + " trailing bytes");

@@ -2,7 +2,10 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <cmath>
 #include <fstream>
+
+#include <zstd.h>
 
 #include "ttvla/sim/dataset.h"
 #include "../../support/scratch.h"
@@ -26,6 +29,7 @@ DemoEpisode small_episode() {
     s.object_position_m = {0.01f * t, 0.0f, 0.02f};
     s.stage = static_cast<uint8_t>(t / 2);
     s.expert_phase = static_cast<uint8_t>(t);
+    s.progress = 0.2f * t;
     ep.steps.push_back(s);
   }
   return ep;
@@ -49,6 +53,55 @@ TEST(Dataset, EpisodeRoundTripsExactly) {
     EXPECT_EQ(back.steps[t].object_position_m, ep.steps[t].object_position_m);
     EXPECT_EQ(back.steps[t].stage, ep.steps[t].stage);
     EXPECT_EQ(back.steps[t].expert_phase, ep.steps[t].expert_phase);
+    EXPECT_EQ(back.steps[t].progress, ep.steps[t].progress);
+  }
+  EXPECT_TRUE(back.has_progress);
+}
+
+// Version 1 files (no progress field) stay readable: progress is NaN and has_progress false.
+TEST(Dataset, ReadsVersionOneWithoutProgress) {
+  const DemoEpisode ep = small_episode();
+  std::vector<uint8_t> raw = {'T', 'T', 'V', 'D'};
+  auto put = [&raw](const auto& v) {
+    const auto* p = reinterpret_cast<const uint8_t*>(&v);
+    raw.insert(raw.end(), p, p + sizeof(v));
+  };
+  put(uint32_t{1});
+  put(ep.frame_width);
+  put(ep.frame_height);
+  put(static_cast<uint32_t>(ep.steps.size()));
+  put(static_cast<uint32_t>(ep.instruction.size()));
+  raw.insert(raw.end(), ep.instruction.begin(), ep.instruction.end());
+  for (const DemoStep& s : ep.steps) {
+    raw.insert(raw.end(), s.rgb.begin(), s.rgb.end());
+    put(s.proprio);
+    put(s.action);
+    put(s.expert_action);
+    put(s.object_position_m);
+    put(s.stage);
+    put(s.expert_phase);
+  }
+  std::vector<uint8_t> packed(ZSTD_compressBound(raw.size()));
+  packed.resize(ZSTD_compress(packed.data(), packed.size(), raw.data(), raw.size(), 1));
+  const std::string path = ttvla::test::scratch_path("episode_v1.ttvd.zst");
+  std::ofstream(path, std::ios::binary).write(reinterpret_cast<const char*>(packed.data()), packed.size());
+  const DemoEpisode back = read_demo_episode(path);
+  EXPECT_FALSE(back.has_progress);
+  ASSERT_EQ(back.steps.size(), ep.steps.size());
+  EXPECT_EQ(back.steps[4].action, ep.steps[4].action);
+  EXPECT_TRUE(std::isnan(back.steps[4].progress));
+}
+
+TEST(Dataset, ProgressOutsideTheUnitIntervalIsRejected) {
+  DemoEpisode ep = small_episode();
+  ep.steps[2].progress = 1.5f;
+  const std::string path = ttvla::test::scratch_path("episode_bad_progress.ttvd.zst");
+  write_demo_episode(path, ep);
+  try {
+    read_demo_episode(path);
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("progress 1.5"), std::string::npos) << e.what();
   }
 }
 

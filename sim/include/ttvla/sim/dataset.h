@@ -8,7 +8,7 @@
 //
 // Episode file, little-endian, after zstd decompression:
 //   offset 0   char[4]   magic "TTVD"
-//          4   u32       version = 1
+//          4   u32       version: 2 (1: the same without the progress field; still read)
 //          8   u32       frame_width  W
 //         12   u32       frame_height H
 //         16   u32       steps T (transitions)
@@ -21,6 +21,8 @@
 //              f32[3]    target object position (m, world) at o_t
 //              u8        stage at o_t: 0 reach, 1 grasped, 2 over receptacle, 3 placed (released on it)
 //              u8        expert phase index at o_t (see ScriptedExpert::phase names)
+//              f32       staged progress at o_t in [0, 1] (StagedProgress, sim/progress.h)
+//                        (version 2 only: the learned progress estimator's label)
 #pragma once
 
 #include <array>
@@ -38,12 +40,14 @@ struct DemoStep {
   std::array<float, 3> object_position_m{};
   uint8_t stage = 0;
   uint8_t expert_phase = 0;
+  float progress = 0;  // staged progress at o_t (NaN when read from a version 1 file)
 };
 
 struct DemoEpisode {
   uint32_t frame_width = 0, frame_height = 0;
   std::string instruction;
   std::vector<DemoStep> steps;
+  bool has_progress = true;  // false for version 1 files (no progress labels)
 };
 
 struct DemoEpisodeInfo {
