@@ -1,11 +1,12 @@
 // `ttvla collect`: episodes of a suite into a dataset folder (dataset.h), each step labelled with
 // the scripted expert's action and the staged progress. The executed action is the expert's,
-// optionally perturbed DART-style (Gaussian noise on the translation, so the data shows
-// recoveries), or the compact VLA's (--policy vla): DAgger-style rollouts, with the states the
+// optionally perturbed DART-style (Gaussian noise on translation and yaw, pushes of a few steps,
+// spurious gripper flips, so the data shows recoveries), or the compact VLA's (--policy vla): DAgger-style rollouts, with the states the
 // policy itself reaches, its failures included, labelled by the expert. Both feed behaviour
 // cloning and the learned progress estimator.
 #include <opencv2/imgproc.hpp>
 
+#include <cmath>
 #include <filesystem>
 #include <memory>
 #include <stdexcept>
@@ -36,6 +37,10 @@ struct CollectOptions {
   std::string out;
   std::string frame_size = "128x96";  // the compact VLA's input size (640x480 / 5)
   double action_noise_m = 0.0;
+  double yaw_noise_rad = 0.0;
+  double gripper_flip_prob = 0.0;
+  double push_prob = 0.0;
+  double push_m = 0.015;
   std::string policy = "expert";  // who acts: expert or vla (labels are always the expert's)
   std::string weights = policy::default_model_path();
   float temperature = 1.0f;
@@ -47,6 +52,10 @@ void run_collect(const CollectOptions& o) {
     throw std::invalid_argument("--frame-size '" + o.frame_size + "': expected WxH with 1..640 x 1..480");
   if (o.episodes <= 0) throw std::invalid_argument("--episodes must be > 0");
   if (o.action_noise_m < 0 || o.action_noise_m > 0.05) throw std::invalid_argument("--action-noise must be in [0, 0.05] m");
+  if (o.yaw_noise_rad < 0 || o.yaw_noise_rad > 0.5) throw std::invalid_argument("--yaw-noise must be in [0, 0.5] rad");
+  if (o.gripper_flip_prob < 0 || o.gripper_flip_prob > 0.5) throw std::invalid_argument("--gripper-flip must be in [0, 0.5]");
+  if (o.push_prob < 0 || o.push_prob > 0.5) throw std::invalid_argument("--push must be in [0, 0.5]");
+  if (o.push_m < 0 || o.push_m > 0.04) throw std::invalid_argument("--push-size must be in [0, 0.04] m");
   const sim::Catalog catalog = sim::load_catalog(o.files.catalog);
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
@@ -71,6 +80,8 @@ void run_collect(const CollectOptions& o) {
     env.reset(task, seed);
     Rng noise = Rng(seed).fork(7);
     if (actor) actor->start_episode(seed);
+    int flipped_steps_left = 0, push_steps_left = 0;
+    double push_m[3] = {0, 0, 0};
     sim::ScriptedExpert expert;
     sim::DemoEpisode ep;
     ep.frame_width = fw;
@@ -97,6 +108,27 @@ void run_collect(const CollectOptions& o) {
         for (int d = 0; d < sim::kActionDims; ++d) executed.values[d] = a.action[d];
       }
       for (int d = 0; d < 3; ++d) executed.values[d] += noise.normal(0.0, o.action_noise_m);
+      executed.values[5] += noise.normal(0.0, o.yaw_noise_rad);
+      // A push: the same offset for 2-4 steps, centimetres off course (white noise averages out
+      // within millimetres), so the data shows the expert returning from where a policy drifts.
+      if (push_steps_left == 0 && noise.uniform() < o.push_prob) {
+        push_steps_left = 2 + static_cast<int>(noise.below(3));
+        const double angle = noise.uniform(0.0, 2.0 * 3.14159265358979);
+        push_m[0] = o.push_m * std::cos(angle);
+        push_m[1] = o.push_m * std::sin(angle);
+        push_m[2] = noise.uniform(-0.5, 0.5) * o.push_m;
+      }
+      if (push_steps_left > 0) {
+        for (int d = 0; d < 3; ++d) executed.values[d] += push_m[d];
+        --push_steps_left;
+      }
+      // A flipped gripper command for 1-3 steps: a spurious close (or open) to recover from.
+      if (flipped_steps_left == 0 && noise.uniform() < o.gripper_flip_prob)
+        flipped_steps_left = 1 + static_cast<int>(noise.below(3));
+      if (flipped_steps_left > 0) {
+        executed.values[6] = -executed.values[6];
+        --flipped_steps_left;
+      }
       for (int d = 0; d < 7; ++d) {
         s.expert_action[d] = static_cast<float>(label.values[d]);
         s.action[d] = static_cast<float>(executed.values[d]);
@@ -130,6 +162,14 @@ void add_collect_command(CLI::App& app) {
   cmd->add_option("--out", opts->out, "dataset folder")->required();
   cmd->add_option("--frame-size", opts->frame_size, "stored frame size WxH (resized from 640x480)")->capture_default_str();
   cmd->add_option("--action-noise", opts->action_noise_m, "DART noise std on executed translation (m)")->capture_default_str();
+  cmd->add_option("--yaw-noise", opts->yaw_noise_rad, "DART noise std on executed yaw (rad)")->capture_default_str();
+  cmd->add_option("--gripper-flip", opts->gripper_flip_prob,
+                  "probability per step of flipping the executed gripper command for 1-3 steps")
+      ->capture_default_str();
+  cmd->add_option("--push", opts->push_prob, "probability per step of a push: one offset for 2-4 steps")
+      ->capture_default_str();
+  cmd->add_option("--push-size", opts->push_m, "push offset per step (m, horizontal; vertical up to half)")
+      ->capture_default_str();
   cmd->add_option("--policy", opts->policy, "who acts: the expert, or the compact VLA (labels stay the expert's)")
       ->check(CLI::IsMember({"expert", "vla"}))
       ->capture_default_str();
