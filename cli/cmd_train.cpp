@@ -71,6 +71,8 @@ policy::BcData load_demos(const std::vector<std::string>& dirs, bool successful_
         data.frames.insert(data.frames.end(), s.rgb.begin(), s.rgb.end());
         data.proprio.push_back(s.proprio);
         data.labels.push_back(s.expert_action);
+        data.object_offset_m.push_back({s.object_position_m[0] - s.proprio[0], s.object_position_m[1] - s.proprio[1],
+                                        s.object_position_m[2] - s.proprio[2]});
         data.instruction.push_back(instruction);
         data.episode.push_back(episode_index);
       }
@@ -112,13 +114,14 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
   // The CSV log survives resumes: it is appended to and read back for the plot.
   const std::string log_path = o.out + ".log.csv";
   if (!o.resume || !std::filesystem::exists(log_path)) {
-    std::ofstream(log_path) << "step,epoch,lr,split,loss,token_accuracy,gripper_accuracy,within_2_bins,grad_norm\n";
+    std::ofstream(log_path)
+        << "step,epoch,lr,split,loss,token_accuracy,gripper_accuracy,within_2_bins,grad_norm,object_offset_rmse_m\n";
   }
   std::ofstream log(log_path, std::ios::app);
   auto log_row = [&](const char* split, const policy::BcMetrics& m, double grad_norm) {
     log << trainer.step_index() << "," << double(trainer.step_index()) / trainer.steps_per_epoch() << ","
         << trainer.current_lr() << "," << split << "," << m.loss << "," << m.token_accuracy << "," << m.gripper_accuracy
-        << "," << m.within_2_bins << "," << grad_norm << "\n";
+        << "," << m.within_2_bins << "," << grad_norm << "," << m.object_offset_rmse_m << "\n";
     log.flush();
   };
 
@@ -138,14 +141,19 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
     const policy::BcMetrics m = trainer.step(&norm);
     window.loss += m.loss, window.token_accuracy += m.token_accuracy, window.gripper_accuracy += m.gripper_accuracy;
     window.within_2_bins += m.within_2_bins, window_norm += norm, ++window_n;
+    window.object_offset_rmse_m += m.object_offset_rmse_m;
     const int step = trainer.step_index();
     if (step % o.log_every == 0 || step == trainer.total_steps()) {
       const double n = window_n;
       window.loss /= n, window.token_accuracy /= n, window.gripper_accuracy /= n, window.within_2_bins /= n;
+      window.object_offset_rmse_m /= n;
       log_row("train", window, window_norm / n);
-      char suffix[160];
-      std::snprintf(suffix, sizeof suffix, "loss %.3f acc %.3f grip %.3f lr %.1e%s", window.loss, window.token_accuracy,
-                    window.gripper_accuracy, trainer.current_lr(),
+      char localisation[32] = "";
+      if (o.bc.aux_weight > 0)
+        std::snprintf(localisation, sizeof localisation, " loc %.1f cm", 100 * window.object_offset_rmse_m);
+      char suffix[192];
+      std::snprintf(suffix, sizeof suffix, "loss %.3f acc %.3f grip %.3f%s lr %.1e%s", window.loss,
+                    window.token_accuracy, window.gripper_accuracy, localisation, trainer.current_lr(),
                     have_val ? (" | val loss " + std::to_string(val.loss).substr(0, 5)).c_str() : "");
       bar.update(step, suffix);
       window = {}, window_n = 0, window_norm = 0;
@@ -175,6 +183,7 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
                             {"epochs", o.bc.epochs},
                             {"batch", o.bc.batch},
                             {"lr", o.bc.lr},
+                            {"aux_weight", o.bc.aux_weight},
                             {"threads", o.bc.threads},
                             {"wall_minutes_this_run", minutes},
                             {"base_model_id", model.base_model_id()}};
@@ -182,7 +191,8 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
     summary["val"] = {{"loss", val.loss},
                       {"token_accuracy", val.token_accuracy},
                       {"gripper_accuracy", val.gripper_accuracy},
-                      {"within_2_bins", val.within_2_bins}};
+                      {"within_2_bins", val.within_2_bins},
+                      {"object_offset_rmse_m", val.object_offset_rmse_m}};
   st.metadata["training"] = summary.dump();
   policy::save_safetensors(o.out, st);
   std::ofstream(o.out + ".train.json") << summary.dump(2) << "\n";
@@ -212,8 +222,10 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
   std::fprintf(stderr, "wrote %s (base_model_id %s), %s.loss.png, %s.train.json\n", o.out.c_str(),
                model.base_model_id().c_str(), o.out.c_str(), o.out.c_str());
   if (have_val)
-    std::fprintf(stderr, "validation: loss %.4f, token accuracy %.4f, gripper accuracy %.4f, within 2 bins %.4f\n",
-                 val.loss, val.token_accuracy, val.gripper_accuracy, val.within_2_bins);
+    std::fprintf(stderr,
+                 "validation: loss %.4f, token accuracy %.4f, gripper accuracy %.4f, within 2 bins %.4f, "
+                 "object offset rmse %.4f m\n",
+                 val.loss, val.token_accuracy, val.gripper_accuracy, val.within_2_bins, val.object_offset_rmse_m);
 }
 
 }  // namespace
@@ -229,6 +241,10 @@ void add_train_command(CLI::App& app, int argc, char** argv) {
   cmd->add_option("--batch", o->bc.batch, "samples per step")->capture_default_str();
   cmd->add_option("--lr", o->bc.lr, "peak learning rate (AdamW, warm-up then cosine)")->capture_default_str();
   cmd->add_option("--weight-decay", o->bc.weight_decay, "AdamW weight decay")->capture_default_str();
+  cmd->add_option("--aux-weight", o->bc.aux_weight,
+                  "weight of the localisation loss (object offset from the gripper, regressed from fc1; 0: off)")
+      ->check(CLI::Range(0.0f, 100.0f))
+      ->capture_default_str();
   cmd->add_option("--threads", o->bc.threads, "data-parallel threads")->capture_default_str();
   cmd->add_option("--seed", o->bc.seed, "initialisation, split, order and augmentation seed")->capture_default_str();
   cmd->add_option("--val-fraction", o->bc.val_fraction, "episodes held out for validation")->capture_default_str();

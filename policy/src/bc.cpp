@@ -76,14 +76,40 @@ BcTrainer::BcTrainer(const BcData& data, CompactVla& model, const BcConfig& conf
   if (steps_per_epoch_ == 0) throw std::invalid_argument("behaviour cloning: fewer training samples than one batch");
   total_steps_ = steps_per_epoch_ * config.epochs;
 
+  if (has_aux()) {
+    if (data.object_offset_m.size() != data.size())
+      throw std::invalid_argument("behaviour cloning: the localisation loss needs object offsets for every sample");
+    // torch.nn.Linear's default initialisation, from its own stream.
+    const int hidden = model.config().hidden;
+    Rng aux_rng = Rng(config.seed).fork(998);
+    const double bound = 1.0 / std::sqrt(static_cast<double>(hidden));
+    aux_w_.resize(3, hidden);
+    for (Eigen::Index i = 0; i < aux_w_.size(); ++i) aux_w_.data()[i] = static_cast<float>(aux_rng.uniform(-bound, bound));
+    aux_b_.setZero(3);
+    aux_gw_.setZero(3, hidden);
+    aux_gb_.setZero(3);
+  }
+
   slots_.resize(config.threads);
-  for (Slot& s : slots_) model.init_grad(s.grad);
+  for (Slot& s : slots_) {
+    model.init_grad(s.grad);
+    s.aux_gw.setZero(aux_w_.rows(), aux_w_.cols());
+    s.aux_gb.setZero(aux_b_.size());
+  }
   model.init_grad(total_grad_);
-  params_ = model.base_params(total_grad_);
+  rebuild_params();
   AdamWConfig adam;
   adam.lr = config.lr;
   adam.weight_decay = config.weight_decay;
   optimizer_ = AdamW(adam, params_);
+}
+
+void BcTrainer::rebuild_params() {
+  params_ = model_.base_params(total_grad_);
+  if (has_aux()) {
+    params_.push_back({"aux.weight", aux_w_.data(), aux_gw_.data(), static_cast<size_t>(aux_w_.size())});
+    params_.push_back({"aux.bias", aux_b_.data(), aux_gb_.data(), static_cast<size_t>(aux_b_.size())});
+  }
 }
 
 float BcTrainer::current_lr() const {
@@ -118,11 +144,31 @@ void BcTrainer::run_slice(Slot& slot, const std::vector<size_t>& indices, size_t
   if (train) {
     Rng rng = Rng(aug_seed).fork(static_cast<uint64_t>(slice));
     model_.forward(slot.inputs, slot.ws, config_.augmentation, rng);
-    slot.grad.set_zero();
-    slot.weight.setConstant(n, -1.0f / static_cast<float>(config_.batch));  // d(mean -logp)
-    model_.backward_log_prob(slot.tokens, slot.weight, slot.ws, slot.grad, /*train_base=*/true);
   } else {
     model_.forward(slot.inputs, slot.ws);
+  }
+  if (has_aux()) {
+    // pred = h1 W^T + b against (object - ee) / kAuxScaleM; loss aux_weight * mean_i |pred_i - t_i|^2.
+    slot.aux_pred = slot.ws.h1 * aux_w_.transpose();
+    slot.aux_pred.rowwise() += aux_b_.transpose();
+    for (int k = 0; k < n; ++k) {
+      const auto& offset = data_.object_offset_m[indices[begin + k]];
+      for (int d = 0; d < 3; ++d) slot.aux_pred(k, d) -= offset[d] / kAuxScaleM;  // now the error
+    }
+    slot.sums.object_offset_rmse_m += slot.aux_pred.squaredNorm() * kAuxScaleM * kAuxScaleM;
+    slot.aux_dpred = slot.aux_pred * (2.0f * config_.aux_weight / static_cast<float>(config_.batch));
+  }
+  if (train) {
+    slot.grad.set_zero();
+    slot.weight.setConstant(n, -1.0f / static_cast<float>(config_.batch));  // d(mean -logp)
+    const Matrix* extra_dh1 = nullptr;
+    if (has_aux()) {
+      slot.aux_gw.noalias() = slot.aux_dpred.transpose() * slot.ws.h1;
+      slot.aux_gb = slot.aux_dpred.colwise().sum().transpose();
+      slot.aux_dh1.noalias() = slot.aux_dpred * aux_w_;
+      extra_dh1 = &slot.aux_dh1;
+    }
+    model_.backward_log_prob(slot.tokens, slot.weight, slot.ws, slot.grad, /*train_base=*/true, extra_dh1);
   }
   accumulate_bc_metrics(slot.ws.log_probs, slot.tokens, slot.sums);
 }
@@ -136,12 +182,14 @@ BcMetrics finish(const std::vector<BcMetrics>& parts, size_t samples) {
     m.token_accuracy += p.token_accuracy;
     m.gripper_accuracy += p.gripper_accuracy;
     m.within_2_bins += p.within_2_bins;
+    m.object_offset_rmse_m += p.object_offset_rmse_m;
   }
   const double n = std::max<size_t>(1, samples);
   m.loss /= n;
   m.token_accuracy /= n * ActionTokenizer::kDims;
   m.gripper_accuracy /= n;
   m.within_2_bins /= n * (ActionTokenizer::kDims - 1);
+  m.object_offset_rmse_m = std::sqrt(m.object_offset_rmse_m / n);
   return m;
 }
 
@@ -170,9 +218,17 @@ BcMetrics BcTrainer::step(float* grad_norm) {
     run_slice(slots_[t], order_, first + b, first + e, true, aug_seed, t);
   });
   total_grad_.set_zero();
+  if (has_aux()) {
+    aux_gw_.setZero();
+    aux_gb_.setZero();
+  }
   std::vector<BcMetrics> parts;
   for (Slot& s : slots_) {
     total_grad_.add(s.grad);
+    if (has_aux()) {
+      aux_gw_ += s.aux_gw;
+      aux_gb_ += s.aux_gb;
+    }
     parts.push_back(s.sums);
   }
   const float norm = clip_grad_norm(params_, config_.max_grad_norm);
@@ -204,6 +260,12 @@ void BcTrainer::save_checkpoint(const std::string& path) const {
   st.metadata["bc.total_steps"] = std::to_string(total_steps_);
   save_safetensors(path, st);
   save_safetensors(path + ".optim", optimizer_.state());
+  if (has_aux()) {
+    Safetensors aux;
+    aux.tensors["aux.weight"] = {{aux_w_.rows(), aux_w_.cols()}, std::vector<float>(aux_w_.data(), aux_w_.data() + aux_w_.size())};
+    aux.tensors["aux.bias"] = {{aux_b_.size()}, std::vector<float>(aux_b_.data(), aux_b_.data() + aux_b_.size())};
+    save_safetensors(path + ".aux", aux);
+  }
 }
 
 void BcTrainer::resume(const std::string& path) {
@@ -224,7 +286,16 @@ void BcTrainer::resume(const std::string& path) {
     throw std::invalid_argument(path + ": checkpoint of another architecture");
   // Weights and statistics together; the parameter views and the optimiser are rebuilt below.
   model_ = std::move(loaded);
-  params_ = model_.base_params(total_grad_);
+  if (has_aux()) {
+    const Safetensors aux = load_safetensors(path + ".aux");
+    const auto w = aux.tensors.find("aux.weight"), b = aux.tensors.find("aux.bias");
+    if (w == aux.tensors.end() || b == aux.tensors.end() || w->second.data.size() != size_t(aux_w_.size()) ||
+        b->second.data.size() != size_t(aux_b_.size()))
+      throw std::invalid_argument(path + ".aux: not this trainer's localisation head");
+    std::copy(w->second.data.begin(), w->second.data.end(), aux_w_.data());
+    std::copy(b->second.data.begin(), b->second.data.end(), aux_b_.data());
+  }
+  rebuild_params();
   AdamWConfig adam = optimizer_.config();
   optimizer_ = AdamW(adam, params_);
   optimizer_.load_state(load_safetensors(path + ".optim"), path + ".optim");

@@ -459,14 +459,14 @@ void CompactVla::log_prob(const VlaWorkspace& ws, const TokenMatrix& tokens, Vec
 // ---------------------------------------------------------------- backward
 
 void CompactVla::backward_log_prob(const TokenMatrix& tokens, const Vector& weight, VlaWorkspace& ws,
-                                   CompactVlaGrad& grad, bool train_base) const {
+                                   CompactVlaGrad& grad, bool train_base, const Matrix* extra_dh1) const {
   assert(tokens.rows() == ws.batch && weight.size() == ws.batch);
   log_prob_backward(ws.log_probs, tokens, weight, ws.dlogits);
-  backward_logits(ws.dlogits, ws, grad, train_base);
+  backward_logits(ws.dlogits, ws, grad, train_base, extra_dh1);
 }
 
-void CompactVla::backward_logits(const Matrix& dlogits, VlaWorkspace& ws, CompactVlaGrad& grad,
-                                 bool train_base) const {
+void CompactVla::backward_logits(const Matrix& dlogits, VlaWorkspace& ws, CompactVlaGrad& grad, bool train_base,
+                                 const Matrix* extra_dh1) const {
   assert(dlogits.rows() == ws.batch && dlogits.cols() == head.out_features());
   // The lowest layer that needs a gradient; with train_base the embedding (below everything).
   int lowest = kLayerCount;
@@ -487,6 +487,11 @@ void CompactVla::backward_logits(const Matrix& dlogits, VlaWorkspace& ws, Compac
   if (lowest >= kHead) return;
   relu_backward(ws.h2, ws.dh2, ws.dh2);
   fc2.backward(ws.h1, ws.xa_fc2, ws.dh2, grad.fc2, lowest < kFc2 ? &ws.dh1 : nullptr, train_base);
+  if (extra_dh1) {
+    if (lowest >= kFc2) throw std::logic_error("CompactVla::backward_logits: extra_dh1 needs a gradient below fc2");
+    assert(extra_dh1->rows() == ws.dh1.rows() && extra_dh1->cols() == ws.dh1.cols());
+    ws.dh1 += *extra_dh1;
+  }
   if (lowest >= kFc2) return;
   relu_backward(ws.h1, ws.dh1, ws.dh1);
   fc1.backward(ws.fused, ws.xa_fc1, ws.dh1, grad.fc1, lowest < kFc1 ? &ws.dfused : nullptr, train_base);

@@ -35,6 +35,7 @@ BcData synthetic_data() {
       d.labels.push_back({0.002f * t - 0.007f, 0.001f * e, -0.004f, 0, 0, 0.01f * (t % 3), t < 4 ? 1.0f : -1.0f});
       d.instruction.push_back(e % 2);
       d.episode.push_back(e);
+      d.object_offset_m.push_back({0.01f * t - 0.03f, 0.005f * (e % 2), -0.05f});  // follows the brightness
     }
   return d;
 }
@@ -74,15 +75,36 @@ TEST(BcTrainer, TrainingLossFallsAndValidationIsMeasured) {
   EXPECT_GT(val.gripper_accuracy, 0.5);
 }
 
-TEST(BcTrainer, ResumedRunEqualsTheUninterruptedRun) {
+// The localisation head learns the object's offset, which the synthetic frames encode.
+TEST(BcTrainer, LocalisationLossLearnsTheObjectOffset) {
   const BcData data = synthetic_data();
+  CompactVla model = fresh_model(1);
   BcConfig cfg = small_bc();
-  cfg.epochs = 2;
+  cfg.aux_weight = 1.0f;
+  BcTrainer trainer(data, model, cfg);
+  const double first = trainer.step().object_offset_rmse_m;
+  while (trainer.step_index() < trainer.total_steps()) trainer.step();
+  const BcMetrics val = trainer.validate();
+  EXPECT_GT(first, 0.0);
+  EXPECT_LT(val.object_offset_rmse_m, 0.5 * first);
+  // Without the loss it is not measured; with it, offsets must be there for every sample.
+  CompactVla plain_model = fresh_model(1);
+  EXPECT_EQ(BcTrainer(data, plain_model, small_bc()).validate().object_offset_rmse_m, 0.0);
+  BcData no_offsets = data;
+  no_offsets.object_offset_m.clear();
+  CompactVla m = fresh_model(1);
+  EXPECT_THROW(BcTrainer(no_offsets, m, cfg), std::invalid_argument);
+}
+
+namespace {
+
+void expect_resumed_run_equals_uninterrupted(const BcConfig& cfg, const std::string& name) {
+  const BcData data = synthetic_data();
   CompactVla straight = fresh_model(1);
   BcTrainer a(data, straight, cfg);
   while (a.step_index() < a.total_steps()) a.step();
 
-  const std::string ckpt = ttvla::test::scratch_path("bc_resume.safetensors");
+  const std::string ckpt = ttvla::test::scratch_path(name);
   {
     CompactVla first_half = fresh_model(1);
     BcTrainer b(data, first_half, cfg);
@@ -95,8 +117,17 @@ TEST(BcTrainer, ResumedRunEqualsTheUninterruptedRun) {
   EXPECT_EQ(c.step_index(), a.total_steps() / 2);
   while (c.step_index() < c.total_steps()) c.step();
   EXPECT_EQ(resumed.base_model_id(), straight.base_model_id());
-  std::filesystem::remove(ckpt);
-  std::filesystem::remove(ckpt + ".optim");
+  for (const char* suffix : {"", ".optim", ".aux"}) std::filesystem::remove(ckpt + suffix);
+}
+
+}  // namespace
+
+TEST(BcTrainer, ResumedRunEqualsTheUninterruptedRun) {
+  BcConfig cfg = small_bc();
+  cfg.epochs = 2;
+  expect_resumed_run_equals_uninterrupted(cfg, "bc_resume.safetensors");
+  cfg.aux_weight = 1.0f;  // the localisation head is part of the training state
+  expect_resumed_run_equals_uninterrupted(cfg, "bc_resume_aux.safetensors");
 }
 
 TEST(BcTrainer, ResumeRefusesACheckpointOfAnotherSchedule) {

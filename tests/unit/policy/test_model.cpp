@@ -157,6 +157,32 @@ TEST(CompactVla, BaseGradientMatchesFiniteDifference) {
   }
 }
 
+// An auxiliary head's gradient on fc1's activations (behaviour cloning's localisation loss)
+// joins the log-likelihood's: d/dtheta [sum_i w_i logp_i + sum(G . h1)] for a fixed G.
+TEST(CompactVla, ExtraGradientOnFc1ActivationsReachesEveryBaseWeight) {
+  Rng rng(24);
+  CompactVla model = make_model(rng, {});
+  Batch batch = make_batch(model, 2, 16, 12, rng);
+  const TokenMatrix tokens = random_tokens(2, rng);
+  Vector weight = Vector::Ones(2);
+  VlaWorkspace ws;
+  model.forward(batch.inputs, ws);
+  Matrix g(ws.h1.rows(), ws.h1.cols());
+  fill_normal(g, rng, 0.3);
+  auto loss = [&] {
+    model.forward(batch.inputs, ws);
+    return test::weighted_log_prob(ws.log_probs, tokens, weight) + double((g.array() * ws.h1.array()).sum());
+  };
+  loss();
+  CompactVlaGrad grad;
+  model.init_grad(grad);
+  model.backward_log_prob(tokens, weight, ws, grad, /*train_base=*/true, &g);
+  for (const ParamRef& p : model.base_params(grad)) {
+    if (p.name.rfind("fc2", 0) == 0 || p.name.rfind("head", 0) == 0) continue;  // above fc1: unaffected
+    test::expect_directional_derivative(p.name, p.value, p.grad, test::random_direction(p.size, rng), loss);
+  }
+}
+
 TEST(CompactVla, DefaultTargetsStopAtTheFusionLayers) {
   Rng rng(23);
   CompactVla model(small_config());

@@ -2,7 +2,11 @@
 // `ttvla train policy` (the CLI only loads files and prints progress).
 //
 // Loss: mean over the batch of -log pi(a*|o), a* = the expert's label tokens (7 bins), with the
-// model's augmentation (random shift, colour jitter). AdamW with linear warm-up and cosine decay,
+// model's augmentation (random shift, colour jitter), plus (aux_weight > 0) a localisation loss:
+// a linear head on fc1's activations regresses the target object's offset from the gripper
+// (object - end effector, in units of kAuxScaleM), aux_weight * mean squared error summed over
+// x, y, z. The expert's actions are a function of that offset; regressing it directly teaches the
+// vision trunk where the object is. The head exists only during training (not in the weights). AdamW with linear warm-up and cosine decay,
 // global-norm gradient clipping, data-parallel over `threads` (each thread runs a slice of the
 // batch on its own workspace; gradients are summed in a fixed order, so a run is deterministic
 // for a given thread count).
@@ -30,6 +34,7 @@ struct BcData {
   std::vector<int32_t> instruction;                    // per sample, index into instructions
   std::vector<std::string> instructions;
   std::vector<int32_t> episode;                        // per sample, episode index (for the split)
+  std::vector<std::array<float, 3>> object_offset_m;   // per sample, object - end effector (aux target)
   size_t size() const { return labels.size(); }
   const uint8_t* frame(size_t i) const { return frames.data() + i * size_t(frame_w) * frame_h * 3; }
 };
@@ -46,13 +51,17 @@ struct BcConfig {
   int threads = 2;
   uint64_t seed = 0;
   Augmentation augmentation;
+  float aux_weight = 0.0f;  // localisation loss weight (0: pure behaviour cloning)
 };
+
+constexpr float kAuxScaleM = 0.1f;  // the localisation target's unit (offsets are ~0.1 m)
 
 struct BcMetrics {
   double loss = 0;            // mean -log pi(a*|o) (nats, summed over the 7 dimensions)
   double token_accuracy = 0;  // argmax == label, mean over the 7 dimensions
   double gripper_accuracy = 0;
   double within_2_bins = 0;   // |argmax - label| <= 2 over the 6 continuous dimensions
+  double object_offset_rmse_m = 0;  // the localisation head's error (0 without aux_weight)
 };
 
 class BcTrainer {
@@ -74,8 +83,9 @@ class BcTrainer {
   // Metrics over the whole validation split (no augmentation).
   BcMetrics validate();
 
-  // Checkpoint: the model's file plus "<path>.optim" (AdamW moments, step). resume() restores
-  // both and checks that the data and configuration agree (std::invalid_argument otherwise).
+  // Checkpoint: the model's file plus "<path>.optim" (AdamW moments, step) and, with the
+  // localisation loss, "<path>.aux" (its head). resume() restores them and checks that the data
+  // and configuration agree (std::invalid_argument otherwise).
   void save_checkpoint(const std::string& path) const;
   void resume(const std::string& path);
 
@@ -87,7 +97,11 @@ class BcTrainer {
     TokenMatrix tokens;
     Vector weight, logp;
     BcMetrics sums;
+    Matrix aux_pred, aux_dpred, aux_dh1, aux_gw;  // localisation head: batch x 3, batch x hidden
+    Vector aux_gb;
   };
+  bool has_aux() const { return config_.aux_weight > 0.0f; }
+  void rebuild_params();
   void run_slice(Slot& slot, const std::vector<size_t>& indices, size_t begin, size_t end, bool train,
                  uint64_t aug_seed, int slice);
   void order_for_epoch(int epoch);
@@ -101,6 +115,8 @@ class BcTrainer {
   std::vector<ActionTokenizer::Tokens> label_tokens_;
   std::vector<Slot> slots_;
   CompactVlaGrad total_grad_;
+  Matrix aux_w_, aux_gw_;  // 3 x hidden
+  Vector aux_b_, aux_gb_;
   std::vector<ParamRef> params_;
   AdamW optimizer_;
   int step_ = 0, steps_per_epoch_ = 0, total_steps_ = 0;

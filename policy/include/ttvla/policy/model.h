@@ -137,11 +137,15 @@ class CompactVla {
   void log_prob(const VlaWorkspace& ws, const TokenMatrix& tokens, Vector& logp) const;
   // Accumulates d(sum_i weight[i] logp[i]) into grad (LoRA parameters; base too if train_base).
   // After forward_features, only layers from fc1 up can receive gradients (asserted).
+  // extra_dh1 (optional, batch x hidden): a gradient w.r.t. fc1's activations (after its ReLU)
+  // from an auxiliary head on them, added before descending (behaviour cloning's localisation
+  // loss); needs a gradient below fc2 (train_base or an adapter there).
   void backward_log_prob(const TokenMatrix& tokens, const Vector& weight, VlaWorkspace& ws, CompactVlaGrad& grad,
-                         bool train_base) const;
+                         bool train_base, const Matrix* extra_dh1 = nullptr) const;
   // The same from any dL/dlogits (batch x 7*256), e.g. entropy_backward's for the
   // entropy-minimisation baseline, or a sum of several terms.
-  void backward_logits(const Matrix& dlogits, VlaWorkspace& ws, CompactVlaGrad& grad, bool train_base) const;
+  void backward_logits(const Matrix& dlogits, VlaWorkspace& ws, CompactVlaGrad& grad, bool train_base,
+                       const Matrix* extra_dh1 = nullptr) const;
 
   void init_grad(CompactVlaGrad& grad) const;
   // Views for AdamW / clip_grad_norm; `grad` must be sized by init_grad and outlive them.
