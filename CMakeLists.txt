@@ -43,10 +43,19 @@ else()
   set(TTVLA_SIMD_LEVEL ${TTVLA_SIMD})
 endif()
 message(STATUS "ttvla SIMD level: -march=${TTVLA_SIMD_LEVEL} (TTVLA_SIMD=${TTVLA_SIMD})")
+if(TTVLA_SIMD_LEVEL MATCHES "v4|native" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  # GCC 12's own avx512fintrin.h warns inside Eigen's packet code (GCC bug 105593): noise.
+  add_compile_options(-Wno-maybe-uninitialized)
+endif()
 # The flags apply to every target, not only the numeric ones: Eigen's fixed-size types change
 # alignment (16, 32 or 64 bytes) with the SIMD level, so a struct holding one (Env, Camera, ...)
 # would have a different layout in a translation unit built without them (an ODR/ABI break).
 set(TTVLA_NUMERIC_FLAGS -O3 -march=${TTVLA_SIMD_LEVEL})
+# Eigen puts a product's packing buffers on the stack below this size and on the heap above it.
+# At AVX-512 the policy's convolution GEMMs need ~144 KiB, over the 128 KiB default: without
+# this, every forward would allocate (the serving path must not). Global, like the SIMD flags,
+# so that every translation unit instantiates Eigen the same way.
+add_compile_definitions(EIGEN_STACK_ALLOCATION_LIMIT=524288)
 # Designated initializers leave defaulted members out on purpose: no missing-initializer noise.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers ${TTVLA_NUMERIC_FLAGS})
 

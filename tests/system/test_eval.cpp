@@ -68,8 +68,29 @@ TEST(Collect, WritesADatasetThatReadsBack) {
     EXPECT_EQ(s.action[6], s.expert_action[6]);
   }
   EXPECT_GT(differ, 100);
-  // Stages only move forward in a successful demonstration, and it ends placed.
-  if (infos[0].success) EXPECT_EQ(ep.steps.back().stage, 3);
+  // A successful demonstration ends placed, with full progress; progress starts at 0.
+  EXPECT_TRUE(ep.has_progress);
+  EXPECT_EQ(ep.steps.front().progress, 0.0f);
+  if (infos[0].success) {
+    EXPECT_EQ(ep.steps.back().stage, 3);
+    EXPECT_EQ(ep.steps.back().progress, 1.0f);
+  }
+
+  // The shipped policy acting (DAgger-style rollouts): the labels stay the expert's.
+  const std::string rollouts = out + "-vla";
+  std::filesystem::remove_all(rollouts);
+  const std::string vla = std::string(TTVLA_BINARY_DIR) + "/bin/ttvla collect --suite training --episodes 1 --seed 3 --policy vla --out " + rollouts + " > " + rollouts + ".log 2>&1";
+  ASSERT_EQ(std::system(vla.c_str()), 0) << "see " << rollouts << ".log";
+  const auto rollout_infos = ttvla::sim::read_demo_manifest(rollouts, nullptr, nullptr);
+  ASSERT_EQ(rollout_infos.size(), 1u);
+  const auto rollout = ttvla::sim::read_demo_episode(rollouts + "/" + rollout_infos[0].file);
+  int policy_differs = 0;
+  for (const auto& s : rollout.steps) {
+    policy_differs += s.action != s.expert_action;
+    EXPECT_TRUE(s.progress >= 0.0f && s.progress <= 1.0f);
+  }
+  EXPECT_GT(policy_differs, 10);
+  std::filesystem::remove_all(rollouts);
 }
 
 // Both arms with the shipped policy: paired comparisons in results.json, the Table 1 layout in
@@ -87,7 +108,9 @@ TEST(Eval, ArmsAreComparedPairedAndResumeSkipsWhatIsOnRecord) {
   int lines = 0;
   for (std::string line; std::getline(records, line);) {
     const nlohmann::json r = nlohmann::json::parse(line);
-    if (r["arm"] == "ttvla") EXPECT_EQ(r["progress"].size(), 21u) << "one progress per observation, final included";
+    if (r["arm"] == "ttvla") {
+      EXPECT_EQ(r["progress"].size(), 21u) << "one progress per observation, final included";
+    }
     ++lines;
   }
   EXPECT_EQ(lines, 4) << "2 arms x 2 seeds, each run once";
