@@ -1,11 +1,12 @@
 // `ttvla collect`: episodes of a suite into a dataset folder (dataset.h), each step labelled with
 // the scripted expert's action and the staged progress. The executed action is the expert's,
 // optionally perturbed DART-style (Gaussian noise on translation and yaw, pushes of a few steps,
-// spurious gripper flips, so the data shows recoveries), or the compact VLA's (--policy vla): DAgger-style rollouts, with the states the
+// spurious gripper flips, a wander to a random point at the start, so the data shows recoveries), or the compact VLA's (--policy vla): DAgger-style rollouts, with the states the
 // policy itself reaches, its failures included, labelled by the expert. Both feed behaviour
 // cloning and the learned progress estimator.
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <memory>
@@ -22,6 +23,8 @@ namespace {
 
 const char* const kPhaseNames[] = {"approach", "descend", "close", "lift", "carry",
                                    "lower", "release", "retreat", "done"};
+
+constexpr double kWanderStepM = 0.04;  // per axis and step: the cell's translation limit
 
 uint8_t phase_index(const std::string& phase) {
   for (uint8_t i = 0; i < std::size(kPhaseNames); ++i)
@@ -41,6 +44,8 @@ struct CollectOptions {
   double gripper_flip_prob = 0.0;
   double push_prob = 0.0;
   double push_m = 0.015;
+  double wander_prob = 0.0;
+  int wander_max_steps = 12;
   std::string policy = "expert";  // who acts: expert or vla (labels are always the expert's)
   std::string weights = policy::default_model_path();
   float temperature = 1.0f;
@@ -56,6 +61,8 @@ void run_collect(const CollectOptions& o) {
   if (o.gripper_flip_prob < 0 || o.gripper_flip_prob > 0.5) throw std::invalid_argument("--gripper-flip must be in [0, 0.5]");
   if (o.push_prob < 0 || o.push_prob > 0.5) throw std::invalid_argument("--push must be in [0, 0.5]");
   if (o.push_m < 0 || o.push_m > 0.04) throw std::invalid_argument("--push-size must be in [0, 0.04] m");
+  if (o.wander_prob < 0 || o.wander_prob > 1) throw std::invalid_argument("--wander must be in [0, 1]");
+  if (o.wander_max_steps < 4 || o.wander_max_steps > 80) throw std::invalid_argument("--wander-steps must be in [4, 80]");
   const sim::Catalog catalog = sim::load_catalog(o.files.catalog);
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
@@ -82,6 +89,16 @@ void run_collect(const CollectOptions& o) {
     if (actor) actor->start_episode(seed);
     int flipped_steps_left = 0, push_steps_left = 0;
     double push_m[3] = {0, 0, 0};
+    // A wander: the episode starts by driving the gripper for 4..wander_max_steps steps toward a
+    // random point of the workspace, low ones included, while the expert labels every step. A
+    // policy that drifts ends up in such states (low, far from the object); demonstrations alone
+    // never show them, so a low gripper would always mean "at the object".
+    int wander_steps_left = 0;
+    Eigen::Vector3d wander_target_m = Eigen::Vector3d::Zero();
+    if (o.wander_prob > 0 && noise.uniform() < o.wander_prob) {
+      wander_steps_left = 4 + static_cast<int>(noise.below(static_cast<uint32_t>(o.wander_max_steps - 3)));
+      wander_target_m = {noise.uniform(-0.15, 0.15), noise.uniform(-0.18, 0.18), noise.uniform(0.03, 0.12)};
+    }
     sim::ScriptedExpert expert;
     sim::DemoEpisode ep;
     ep.frame_width = fw;
@@ -107,11 +124,18 @@ void run_collect(const CollectOptions& o) {
                                                env.instruction(), static_cast<uint32_t>(ep.steps.size()));
         for (int d = 0; d < sim::kActionDims; ++d) executed.values[d] = a.action[d];
       }
+      if (wander_steps_left > 0) {
+        for (int d = 0; d < 3; ++d)
+          executed.values[d] = std::clamp(wander_target_m[d] - s.proprio[d], -kWanderStepM, kWanderStepM);
+        executed.values[5] = 0.0;
+        --wander_steps_left;
+      }
       for (int d = 0; d < 3; ++d) executed.values[d] += noise.normal(0.0, o.action_noise_m);
-      executed.values[5] += noise.normal(0.0, o.yaw_noise_rad);
+      // Each perturbation draws only when it is on, so a set made without it replays exactly.
+      if (o.yaw_noise_rad > 0) executed.values[5] += noise.normal(0.0, o.yaw_noise_rad);
       // A push: the same offset for 2-4 steps, centimetres off course (white noise averages out
       // within millimetres), so the data shows the expert returning from where a policy drifts.
-      if (push_steps_left == 0 && noise.uniform() < o.push_prob) {
+      if (push_steps_left == 0 && o.push_prob > 0 && noise.uniform() < o.push_prob) {
         push_steps_left = 2 + static_cast<int>(noise.below(3));
         const double angle = noise.uniform(0.0, 2.0 * 3.14159265358979);
         push_m[0] = o.push_m * std::cos(angle);
@@ -123,7 +147,7 @@ void run_collect(const CollectOptions& o) {
         --push_steps_left;
       }
       // A flipped gripper command for 1-3 steps: a spurious close (or open) to recover from.
-      if (flipped_steps_left == 0 && noise.uniform() < o.gripper_flip_prob)
+      if (flipped_steps_left == 0 && o.gripper_flip_prob > 0 && noise.uniform() < o.gripper_flip_prob)
         flipped_steps_left = 1 + static_cast<int>(noise.below(3));
       if (flipped_steps_left > 0) {
         executed.values[6] = -executed.values[6];
@@ -170,6 +194,10 @@ void add_collect_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--push-size", opts->push_m, "push offset per step (m, horizontal; vertical up to half)")
       ->capture_default_str();
+  cmd->add_option("--wander", opts->wander_prob,
+                  "probability that an episode starts by driving to a random point (low ones included)")
+      ->capture_default_str();
+  cmd->add_option("--wander-steps", opts->wander_max_steps, "longest wander (steps)")->capture_default_str();
   cmd->add_option("--policy", opts->policy, "who acts: the expert, or the compact VLA (labels stay the expert's)")
       ->check(CLI::IsMember({"expert", "vla"}))
       ->capture_default_str();
