@@ -202,7 +202,10 @@ TEST_F(SimServiceTest, RealtimeModeStepsAtTheControlRateAndFinishes) {
   EXPECT_EQ(s.step(), horizon);
   // The sim does not run ahead of the 5 Hz control clock (a lower bound only: the machine may be slow).
   EXPECT_GE(wall_s, horizon * 0.2 - 0.05);
-  std::this_thread::sleep_for(200ms);
-  while (observations.try_take(o)) ++frames;
+  // The final observation may arrive after the status (a large sample); wait for it, bounded.
+  const auto drain_until = std::chrono::steady_clock::now() + 10s;
+  while (frames < static_cast<int>(horizon) + 1 && std::chrono::steady_clock::now() < drain_until)
+    if (observations.take(o, 50ms)) ++frames;
+  while (observations.try_take(o)) ++frames;  // and nothing beyond it
   EXPECT_EQ(frames, static_cast<int>(horizon) + 1);
 }
