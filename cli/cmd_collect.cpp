@@ -1,9 +1,9 @@
 // `ttvla collect`: episodes of a suite into a dataset folder (dataset.h), each step labelled with
 // the scripted expert's action and the staged progress. The executed action is the expert's,
-// optionally perturbed DART-style (Gaussian noise on translation and yaw, pushes of a few steps,
-// spurious gripper flips, a wander to a random point at the start, so the data shows recoveries), or the compact VLA's (--policy vla): DAgger-style rollouts, with the states the
-// policy itself reaches, its failures included, labelled by the expert. Both feed behaviour
-// cloning and the learned progress estimator.
+// optionally perturbed DART-style so that the data shows recoveries (Perturbation below), or
+// the compact VLA's (--policy vla): DAgger-style rollouts, with the states the policy itself
+// reaches, its failures included, labelled by the expert. Both feed behaviour cloning and the
+// learned progress estimator.
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -24,13 +24,72 @@ namespace {
 const char* const kPhaseNames[] = {"approach", "descend", "close", "lift", "carry",
                                    "lower", "release", "retreat", "done"};
 
-constexpr double kWanderStepM = 0.04;  // per axis and step: the cell's translation limit
-
 uint8_t phase_index(const std::string& phase) {
   for (uint8_t i = 0; i < std::size(kPhaseNames); ++i)
     if (phase == kPhaseNames[i]) return i;
   return 255;
 }
+
+struct PerturbationOptions {
+  double action_noise_m = 0.0;  // Gaussian, per step and axis, on the executed translation
+  double yaw_noise_rad = 0.0;
+  double gripper_flip_prob = 0.0;
+  double push_prob = 0.0;
+  double push_m = 0.015;
+  double wander_prob = 0.0;
+  int wander_max_steps = 12;
+};
+
+// Perturbs the executed action of one episode, from the episode's own stream. Each kind draws
+// only when it is on, so a set made without it replays exactly.
+class Perturbation {
+ public:
+  Perturbation(const PerturbationOptions& o, uint64_t episode_seed) : o_(o), rng_(Rng(episode_seed).fork(7)) {
+    // A wander: the episode starts by driving the gripper for 4..wander_max_steps steps toward
+    // a random point of the workspace, low ones included. A policy that drifts ends up in such
+    // states (low, far from the object); demonstrations alone never show them, so a low
+    // gripper would always mean "at the object".
+    if (o_.wander_prob > 0 && rng_.uniform() < o_.wander_prob) {
+      wander_steps_left_ = 4 + static_cast<int>(rng_.below(static_cast<uint32_t>(o_.wander_max_steps - 3)));
+      wander_target_m_ = {rng_.uniform(-0.15, 0.15), rng_.uniform(-0.18, 0.18), rng_.uniform(0.03, 0.12)};
+    }
+  }
+
+  void apply(const sim::Proprio& proprio, sim::Action& a) {
+    if (wander_steps_left_ > 0) {
+      for (int d = 0; d < 3; ++d) a.values[d] = std::clamp(wander_target_m_[d] - proprio[d], -kWanderStepM, kWanderStepM);
+      a.values[5] = 0.0;
+      --wander_steps_left_;
+    }
+    for (int d = 0; d < 3; ++d) a.values[d] += rng_.normal(0.0, o_.action_noise_m);
+    if (o_.yaw_noise_rad > 0) a.values[5] += rng_.normal(0.0, o_.yaw_noise_rad);
+    // A push: the same offset for 2-4 steps, centimetres off course (white noise averages out
+    // within millimetres), so the data shows the expert returning from where a policy drifts.
+    if (push_steps_left_ == 0 && o_.push_prob > 0 && rng_.uniform() < o_.push_prob) {
+      push_steps_left_ = 2 + static_cast<int>(rng_.below(3));
+      const double angle = rng_.uniform(0.0, 2.0 * 3.14159265358979);
+      push_m_ = {o_.push_m * std::cos(angle), o_.push_m * std::sin(angle), rng_.uniform(-0.5, 0.5) * o_.push_m};
+    }
+    if (push_steps_left_ > 0) {
+      for (int d = 0; d < 3; ++d) a.values[d] += push_m_[d];
+      --push_steps_left_;
+    }
+    // A flipped gripper command for 1-3 steps: a spurious close (or open) to recover from.
+    if (flipped_steps_left_ == 0 && o_.gripper_flip_prob > 0 && rng_.uniform() < o_.gripper_flip_prob)
+      flipped_steps_left_ = 1 + static_cast<int>(rng_.below(3));
+    if (flipped_steps_left_ > 0) {
+      a.values[6] = -a.values[6];
+      --flipped_steps_left_;
+    }
+  }
+
+ private:
+  static constexpr double kWanderStepM = 0.04;  // per axis and step: the cell's translation limit
+  const PerturbationOptions& o_;
+  Rng rng_;
+  int wander_steps_left_ = 0, push_steps_left_ = 0, flipped_steps_left_ = 0;
+  Eigen::Vector3d wander_target_m_ = Eigen::Vector3d::Zero(), push_m_ = Eigen::Vector3d::Zero();
+};
 
 struct CollectOptions {
   CellFiles files;
@@ -39,13 +98,7 @@ struct CollectOptions {
   uint64_t seed = 0;
   std::string out;
   std::string frame_size = "128x96";  // the compact VLA's input size (640x480 / 5)
-  double action_noise_m = 0.0;
-  double yaw_noise_rad = 0.0;
-  double gripper_flip_prob = 0.0;
-  double push_prob = 0.0;
-  double push_m = 0.015;
-  double wander_prob = 0.0;
-  int wander_max_steps = 12;
+  PerturbationOptions perturb;
   std::string policy = "expert";  // who acts: expert or vla (labels are always the expert's)
   std::string weights = policy::default_model_path();
   float temperature = 1.0f;
@@ -56,13 +109,13 @@ void run_collect(const CollectOptions& o) {
   if (std::sscanf(o.frame_size.c_str(), "%dx%d", &fw, &fh) != 2 || fw <= 0 || fh <= 0 || fw > 640 || fh > 480)
     throw std::invalid_argument("--frame-size '" + o.frame_size + "': expected WxH with 1..640 x 1..480");
   if (o.episodes <= 0) throw std::invalid_argument("--episodes must be > 0");
-  if (o.action_noise_m < 0 || o.action_noise_m > 0.05) throw std::invalid_argument("--action-noise must be in [0, 0.05] m");
-  if (o.yaw_noise_rad < 0 || o.yaw_noise_rad > 0.5) throw std::invalid_argument("--yaw-noise must be in [0, 0.5] rad");
-  if (o.gripper_flip_prob < 0 || o.gripper_flip_prob > 0.5) throw std::invalid_argument("--gripper-flip must be in [0, 0.5]");
-  if (o.push_prob < 0 || o.push_prob > 0.5) throw std::invalid_argument("--push must be in [0, 0.5]");
-  if (o.push_m < 0 || o.push_m > 0.04) throw std::invalid_argument("--push-size must be in [0, 0.04] m");
-  if (o.wander_prob < 0 || o.wander_prob > 1) throw std::invalid_argument("--wander must be in [0, 1]");
-  if (o.wander_max_steps < 4 || o.wander_max_steps > 80) throw std::invalid_argument("--wander-steps must be in [4, 80]");
+  if (o.perturb.action_noise_m < 0 || o.perturb.action_noise_m > 0.05) throw std::invalid_argument("--action-noise must be in [0, 0.05] m");
+  if (o.perturb.yaw_noise_rad < 0 || o.perturb.yaw_noise_rad > 0.5) throw std::invalid_argument("--yaw-noise must be in [0, 0.5] rad");
+  if (o.perturb.gripper_flip_prob < 0 || o.perturb.gripper_flip_prob > 0.5) throw std::invalid_argument("--gripper-flip must be in [0, 0.5]");
+  if (o.perturb.push_prob < 0 || o.perturb.push_prob > 0.5) throw std::invalid_argument("--push must be in [0, 0.5]");
+  if (o.perturb.push_m < 0 || o.perturb.push_m > 0.04) throw std::invalid_argument("--push-size must be in [0, 0.04] m");
+  if (o.perturb.wander_prob < 0 || o.perturb.wander_prob > 1) throw std::invalid_argument("--wander must be in [0, 1]");
+  if (o.perturb.wander_max_steps < 4 || o.perturb.wander_max_steps > 80) throw std::invalid_argument("--wander-steps must be in [4, 80]");
   const sim::Catalog catalog = sim::load_catalog(o.files.catalog);
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
@@ -85,20 +138,8 @@ void run_collect(const CollectOptions& o) {
     const std::string& task = tasks[i % tasks.size()];
     const uint64_t seed = o.seed + static_cast<uint64_t>(i);
     env.reset(task, seed);
-    Rng noise = Rng(seed).fork(7);
+    Perturbation perturbation(o.perturb, seed);
     if (actor) actor->start_episode(seed);
-    int flipped_steps_left = 0, push_steps_left = 0;
-    double push_m[3] = {0, 0, 0};
-    // A wander: the episode starts by driving the gripper for 4..wander_max_steps steps toward a
-    // random point of the workspace, low ones included, while the expert labels every step. A
-    // policy that drifts ends up in such states (low, far from the object); demonstrations alone
-    // never show them, so a low gripper would always mean "at the object".
-    int wander_steps_left = 0;
-    Eigen::Vector3d wander_target_m = Eigen::Vector3d::Zero();
-    if (o.wander_prob > 0 && noise.uniform() < o.wander_prob) {
-      wander_steps_left = 4 + static_cast<int>(noise.below(static_cast<uint32_t>(o.wander_max_steps - 3)));
-      wander_target_m = {noise.uniform(-0.15, 0.15), noise.uniform(-0.18, 0.18), noise.uniform(0.03, 0.12)};
-    }
     sim::ScriptedExpert expert;
     sim::DemoEpisode ep;
     ep.frame_width = fw;
@@ -124,35 +165,7 @@ void run_collect(const CollectOptions& o) {
                                                env.instruction(), static_cast<uint32_t>(ep.steps.size()));
         for (int d = 0; d < sim::kActionDims; ++d) executed.values[d] = a.action[d];
       }
-      if (wander_steps_left > 0) {
-        for (int d = 0; d < 3; ++d)
-          executed.values[d] = std::clamp(wander_target_m[d] - s.proprio[d], -kWanderStepM, kWanderStepM);
-        executed.values[5] = 0.0;
-        --wander_steps_left;
-      }
-      for (int d = 0; d < 3; ++d) executed.values[d] += noise.normal(0.0, o.action_noise_m);
-      // Each perturbation draws only when it is on, so a set made without it replays exactly.
-      if (o.yaw_noise_rad > 0) executed.values[5] += noise.normal(0.0, o.yaw_noise_rad);
-      // A push: the same offset for 2-4 steps, centimetres off course (white noise averages out
-      // within millimetres), so the data shows the expert returning from where a policy drifts.
-      if (push_steps_left == 0 && o.push_prob > 0 && noise.uniform() < o.push_prob) {
-        push_steps_left = 2 + static_cast<int>(noise.below(3));
-        const double angle = noise.uniform(0.0, 2.0 * 3.14159265358979);
-        push_m[0] = o.push_m * std::cos(angle);
-        push_m[1] = o.push_m * std::sin(angle);
-        push_m[2] = noise.uniform(-0.5, 0.5) * o.push_m;
-      }
-      if (push_steps_left > 0) {
-        for (int d = 0; d < 3; ++d) executed.values[d] += push_m[d];
-        --push_steps_left;
-      }
-      // A flipped gripper command for 1-3 steps: a spurious close (or open) to recover from.
-      if (flipped_steps_left == 0 && o.gripper_flip_prob > 0 && noise.uniform() < o.gripper_flip_prob)
-        flipped_steps_left = 1 + static_cast<int>(noise.below(3));
-      if (flipped_steps_left > 0) {
-        executed.values[6] = -executed.values[6];
-        --flipped_steps_left;
-      }
+      perturbation.apply(s.proprio, executed);
       for (int d = 0; d < 7; ++d) {
         s.expert_action[d] = static_cast<float>(label.values[d]);
         s.action[d] = static_cast<float>(executed.values[d]);
@@ -185,19 +198,19 @@ void add_collect_command(CLI::App& app) {
   cmd->add_option("--seed", opts->seed, "seed of the first episode (episode i uses seed + i)")->capture_default_str();
   cmd->add_option("--out", opts->out, "dataset folder")->required();
   cmd->add_option("--frame-size", opts->frame_size, "stored frame size WxH (resized from 640x480)")->capture_default_str();
-  cmd->add_option("--action-noise", opts->action_noise_m, "DART noise std on executed translation (m)")->capture_default_str();
-  cmd->add_option("--yaw-noise", opts->yaw_noise_rad, "DART noise std on executed yaw (rad)")->capture_default_str();
-  cmd->add_option("--gripper-flip", opts->gripper_flip_prob,
+  cmd->add_option("--action-noise", opts->perturb.action_noise_m, "DART noise std on executed translation (m)")->capture_default_str();
+  cmd->add_option("--yaw-noise", opts->perturb.yaw_noise_rad, "DART noise std on executed yaw (rad)")->capture_default_str();
+  cmd->add_option("--gripper-flip", opts->perturb.gripper_flip_prob,
                   "probability per step of flipping the executed gripper command for 1-3 steps")
       ->capture_default_str();
-  cmd->add_option("--push", opts->push_prob, "probability per step of a push: one offset for 2-4 steps")
+  cmd->add_option("--push", opts->perturb.push_prob, "probability per step of a push: one offset for 2-4 steps")
       ->capture_default_str();
-  cmd->add_option("--push-size", opts->push_m, "push offset per step (m, horizontal; vertical up to half)")
+  cmd->add_option("--push-size", opts->perturb.push_m, "push offset per step (m, horizontal; vertical up to half)")
       ->capture_default_str();
-  cmd->add_option("--wander", opts->wander_prob,
+  cmd->add_option("--wander", opts->perturb.wander_prob,
                   "probability that an episode starts by driving to a random point (low ones included)")
       ->capture_default_str();
-  cmd->add_option("--wander-steps", opts->wander_max_steps, "longest wander (steps)")->capture_default_str();
+  cmd->add_option("--wander-steps", opts->perturb.wander_max_steps, "longest wander (steps)")->capture_default_str();
   cmd->add_option("--policy", opts->policy, "who acts: the expert, or the compact VLA (labels stay the expert's)")
       ->check(CLI::IsMember({"expert", "vla"}))
       ->capture_default_str();
