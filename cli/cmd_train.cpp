@@ -29,6 +29,7 @@ struct TrainPolicyOptions {
   bool resume = false;
   bool successful_only = false;
   int max_idle_steps = 8;
+  std::string init;  // start from these weights (fine-tuning) instead of a fresh initialisation
 };
 
 // Phase index of the scripted expert's "done" (cli/cmd_collect.cpp kPhaseNames): it holds still.
@@ -97,9 +98,16 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
                data.size(), episodes, data.frame_w, data.frame_h, data.instructions.size(), idle_dropped);
 
   policy::CompactVla model;
-  Rng init_rng = Rng(o.bc.seed).fork(1);
-  model.init_base(init_rng);
-  policy::BcTrainer trainer(data, model, o.bc);
+  if (o.init.empty()) {
+    Rng init_rng = Rng(o.bc.seed).fork(1);
+    model.init_base(init_rng);
+  } else {
+    // Fine-tuning keeps the starting weights' action tokenizer and proprio statistics: its heads'
+    // bins mean those values.
+    model = policy::CompactVla::load(o.init);
+    std::fprintf(stderr, "starting from %s (base_model_id %s)\n", o.init.c_str(), model.base_model_id().c_str());
+  }
+  policy::BcTrainer trainer(data, model, o.bc, /*fit_statistics=*/o.init.empty());
   if (data.frame_w < model.config().image_w || data.frame_h < model.config().image_h)
     throw std::invalid_argument("--data: frames are " + std::to_string(data.frame_w) + "x" +
                                 std::to_string(data.frame_h) + ", smaller than the model's input");
@@ -184,6 +192,7 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
                             {"batch", o.bc.batch},
                             {"lr", o.bc.lr},
                             {"aux_weight", o.bc.aux_weight},
+                            {"init", o.init},
                             {"threads", o.bc.threads},
                             {"wall_minutes_this_run", minutes},
                             {"base_model_id", model.base_model_id()}};
@@ -250,6 +259,8 @@ void add_train_command(CLI::App& app, int argc, char** argv) {
   cmd->add_option("--val-fraction", o->bc.val_fraction, "episodes held out for validation")->capture_default_str();
   cmd->add_option("--checkpoint-every", o->checkpoint_every, "steps between checkpoints (OUT.ckpt)")->capture_default_str();
   cmd->add_flag("--resume", o->resume, "continue from OUT.ckpt");
+  cmd->add_option("--init", o->init, "start from these weights (fine-tuning; keeps their action and proprio statistics)")
+      ->check(CLI::ExistingFile);
   cmd->add_flag("--successful-only", o->successful_only, "skip episodes that did not succeed");
   cmd->add_option("--max-idle-steps", o->max_idle_steps, "frames kept per episode once the expert is done (< 0: all)")
       ->capture_default_str();
