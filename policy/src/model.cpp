@@ -283,8 +283,8 @@ void CompactVla::preprocess(const std::vector<VlaInput>& batch, VlaWorkspace& ws
 }
 
 // Area resize by an integer factor f (the 640x480 camera frame to 128x96 is f = 5; stored
-// 128x96 demonstrations are f = 1): each output pixel is the mean of an f x f block. Integer
-// sums (at most 16 * 16 * 255 < 2^16 per channel) vectorise well; this is the serving path.
+// 128x96 demonstrations are f = 1): each output pixel is the mean of an f x f block. The sums
+// over f <= 16 rows fit 16 bits (16 * 255) and vectorise well; this is the serving path.
 void CompactVla::box_downscale(const std::vector<VlaInput>& batch, int f, VlaWorkspace& ws) const {
   const int ow = config_.image_w, oh = config_.image_h, iw = ow * f, row = iw * 3;
   ws.column_sums.resize(static_cast<size_t>(row));
