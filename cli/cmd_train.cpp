@@ -147,14 +147,12 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
     }
     float norm = 0;
     const policy::BcMetrics m = trainer.step(&norm);
-    window.loss += m.loss, window.token_accuracy += m.token_accuracy, window.gripper_accuracy += m.gripper_accuracy;
-    window.within_2_bins += m.within_2_bins, window_norm += norm, ++window_n;
-    window.object_offset_rmse_m += m.object_offset_rmse_m;
+    window += m;
+    window_norm += norm, ++window_n;
     const int step = trainer.step_index();
     if (step % o.log_every == 0 || step == trainer.total_steps()) {
       const double n = window_n;
-      window.loss /= n, window.token_accuracy /= n, window.gripper_accuracy /= n, window.within_2_bins /= n;
-      window.object_offset_rmse_m /= n;
+      window /= n;
       log_row("train", window, window_norm / n);
       char localisation[32] = "";
       if (o.bc.aux_weight > 0)

@@ -23,6 +23,24 @@ std::vector<ActionTokenizer::Action> labels_of(const BcData& data, const std::ve
 
 }  // namespace
 
+BcMetrics& BcMetrics::operator+=(const BcMetrics& o) {
+  loss += o.loss;
+  token_accuracy += o.token_accuracy;
+  gripper_accuracy += o.gripper_accuracy;
+  within_2_bins += o.within_2_bins;
+  object_offset_rmse_m += o.object_offset_rmse_m;
+  return *this;
+}
+
+BcMetrics& BcMetrics::operator/=(double n) {
+  loss /= n;
+  token_accuracy /= n;
+  gripper_accuracy /= n;
+  within_2_bins /= n;
+  object_offset_rmse_m /= n;
+  return *this;
+}
+
 void accumulate_bc_metrics(const Matrix& log_probs, const TokenMatrix& tokens, BcMetrics& sums) {
   const int bins = ActionTokenizer::kBins;
   for (Eigen::Index i = 0; i < log_probs.rows(); ++i) {
@@ -79,22 +97,18 @@ BcTrainer::BcTrainer(const BcData& data, CompactVla& model, const BcConfig& conf
   if (has_aux()) {
     if (data.object_offset_m.size() != data.size())
       throw std::invalid_argument("behaviour cloning: the localisation loss needs object offsets for every sample");
-    // torch.nn.Linear's default initialisation, from its own stream.
-    const int hidden = model.config().hidden;
+    // torch.nn.Linear's default weights from the head's own stream, bias zero.
+    aux_ = LoraLinear("aux", model.config().hidden, 3);
     Rng aux_rng = Rng(config.seed).fork(998);
-    const double bound = 1.0 / std::sqrt(static_cast<double>(hidden));
-    aux_w_.resize(3, hidden);
-    for (Eigen::Index i = 0; i < aux_w_.size(); ++i) aux_w_.data()[i] = static_cast<float>(aux_rng.uniform(-bound, bound));
-    aux_b_.setZero(3);
-    aux_gw_.setZero(3, hidden);
-    aux_gb_.setZero(3);
+    aux_.init_base(aux_rng);
+    aux_.b.setZero();
+    aux_.init_grad(aux_grad_);
   }
 
   slots_.resize(config.threads);
   for (Slot& s : slots_) {
     model.init_grad(s.grad);
-    s.aux_gw.setZero(aux_w_.rows(), aux_w_.cols());
-    s.aux_gb.setZero(aux_b_.size());
+    if (has_aux()) aux_.init_grad(s.aux_grad);
   }
   model.init_grad(total_grad_);
   rebuild_params();
@@ -106,10 +120,7 @@ BcTrainer::BcTrainer(const BcData& data, CompactVla& model, const BcConfig& conf
 
 void BcTrainer::rebuild_params() {
   params_ = model_.base_params(total_grad_);
-  if (has_aux()) {
-    params_.push_back({"aux.weight", aux_w_.data(), aux_gw_.data(), static_cast<size_t>(aux_w_.size())});
-    params_.push_back({"aux.bias", aux_b_.data(), aux_gb_.data(), static_cast<size_t>(aux_b_.size())});
-  }
+  if (has_aux()) aux_.append_base_params(aux_grad_, params_);
 }
 
 float BcTrainer::current_lr() const {
@@ -149,23 +160,24 @@ void BcTrainer::run_slice(Slot& slot, const std::vector<size_t>& indices, size_t
   }
   if (has_aux()) {
     // pred = h1 W^T + b against (object - ee) / kAuxScaleM; loss aux_weight * mean_i |pred_i - t_i|^2.
-    slot.aux_pred = slot.ws.h1 * aux_w_.transpose();
-    slot.aux_pred.rowwise() += aux_b_.transpose();
+    // One product, not aux_.forward's row-chunked one: that rounds differently, and the shipped
+    // weights were trained with this (their base_model_id reproduces).
+    slot.aux_pred = slot.ws.h1 * aux_.W.transpose();
+    slot.aux_pred.rowwise() += aux_.b.transpose();
     for (int k = 0; k < n; ++k) {
       const auto& offset = data_.object_offset_m[indices[begin + k]];
       for (int d = 0; d < 3; ++d) slot.aux_pred(k, d) -= offset[d] / kAuxScaleM;  // now the error
     }
     slot.sums.object_offset_rmse_m += slot.aux_pred.squaredNorm() * kAuxScaleM * kAuxScaleM;
-    slot.aux_dpred = slot.aux_pred * (2.0f * config_.aux_weight / static_cast<float>(config_.batch));
   }
   if (train) {
     slot.grad.set_zero();
     slot.weight.setConstant(n, -1.0f / static_cast<float>(config_.batch));  // d(mean -logp)
     const Matrix* extra_dh1 = nullptr;
     if (has_aux()) {
-      slot.aux_gw.noalias() = slot.aux_dpred.transpose() * slot.ws.h1;
-      slot.aux_gb = slot.aux_dpred.colwise().sum().transpose();
-      slot.aux_dh1.noalias() = slot.aux_dpred * aux_w_;
+      slot.aux_pred *= 2.0f * config_.aux_weight / static_cast<float>(config_.batch);  // dL/dpred
+      slot.aux_grad.set_zero();
+      aux_.backward(slot.ws.h1, slot.aux_xa, slot.aux_pred, slot.aux_grad, &slot.aux_dh1, /*train_base=*/true);
       extra_dh1 = &slot.aux_dh1;
     }
     model_.backward_log_prob(slot.tokens, slot.weight, slot.ws, slot.grad, /*train_base=*/true, extra_dh1);
@@ -177,13 +189,7 @@ namespace {
 
 BcMetrics finish(const std::vector<BcMetrics>& parts, size_t samples) {
   BcMetrics m;
-  for (const auto& p : parts) {
-    m.loss += p.loss;
-    m.token_accuracy += p.token_accuracy;
-    m.gripper_accuracy += p.gripper_accuracy;
-    m.within_2_bins += p.within_2_bins;
-    m.object_offset_rmse_m += p.object_offset_rmse_m;
-  }
+  for (const auto& p : parts) m += p;
   const double n = std::max<size_t>(1, samples);
   m.loss /= n;
   m.token_accuracy /= n * ActionTokenizer::kDims;
@@ -218,16 +224,13 @@ BcMetrics BcTrainer::step(float* grad_norm) {
     run_slice(slots_[t], order_, first + b, first + e, true, aug_seed, t);
   });
   total_grad_.set_zero();
-  if (has_aux()) {
-    aux_gw_.setZero();
-    aux_gb_.setZero();
-  }
+  if (has_aux()) aux_grad_.set_zero();
   std::vector<BcMetrics> parts;
   for (Slot& s : slots_) {
     total_grad_.add(s.grad);
     if (has_aux()) {
-      aux_gw_ += s.aux_gw;
-      aux_gb_ += s.aux_gb;
+      aux_grad_.dW += s.aux_grad.dW;
+      aux_grad_.db += s.aux_grad.db;
     }
     parts.push_back(s.sums);
   }
@@ -262,8 +265,8 @@ void BcTrainer::save_checkpoint(const std::string& path) const {
   save_safetensors(path + ".optim", optimizer_.state());
   if (has_aux()) {
     Safetensors aux;
-    aux.tensors["aux.weight"] = {{aux_w_.rows(), aux_w_.cols()}, std::vector<float>(aux_w_.data(), aux_w_.data() + aux_w_.size())};
-    aux.tensors["aux.bias"] = {{aux_b_.size()}, std::vector<float>(aux_b_.data(), aux_b_.data() + aux_b_.size())};
+    aux.tensors["aux.weight"] = {{aux_.W.rows(), aux_.W.cols()}, std::vector<float>(aux_.W.data(), aux_.W.data() + aux_.W.size())};
+    aux.tensors["aux.bias"] = {{aux_.b.size()}, std::vector<float>(aux_.b.data(), aux_.b.data() + aux_.b.size())};
     save_safetensors(path + ".aux", aux);
   }
 }
@@ -289,11 +292,11 @@ void BcTrainer::resume(const std::string& path) {
   if (has_aux()) {
     const Safetensors aux = load_safetensors(path + ".aux");
     const auto w = aux.tensors.find("aux.weight"), b = aux.tensors.find("aux.bias");
-    if (w == aux.tensors.end() || b == aux.tensors.end() || w->second.data.size() != size_t(aux_w_.size()) ||
-        b->second.data.size() != size_t(aux_b_.size()))
+    if (w == aux.tensors.end() || b == aux.tensors.end() || w->second.data.size() != size_t(aux_.W.size()) ||
+        b->second.data.size() != size_t(aux_.b.size()))
       throw std::invalid_argument(path + ".aux: not this trainer's localisation head");
-    std::copy(w->second.data.begin(), w->second.data.end(), aux_w_.data());
-    std::copy(b->second.data.begin(), b->second.data.end(), aux_b_.data());
+    std::copy(w->second.data.begin(), w->second.data.end(), aux_.W.data());
+    std::copy(b->second.data.begin(), b->second.data.end(), aux_.b.data());
   }
   rebuild_params();
   AdamWConfig adam = optimizer_.config();

@@ -6,8 +6,8 @@
 // a linear head on fc1's activations regresses the target object's offset from the gripper
 // (object - end effector, in units of kAuxScaleM), aux_weight * mean squared error summed over
 // x, y, z. The expert's actions are a function of that offset; regressing it directly teaches the
-// vision trunk where the object is. The head exists only during training (not in the weights). AdamW with linear warm-up and cosine decay,
-// global-norm gradient clipping, data-parallel over `threads` (each thread runs a slice of the
+// vision trunk where the object is. The head exists only during training (not in the weights).
+// AdamW with linear warm-up and cosine decay, global-norm gradient clipping, data-parallel over `threads` (each thread runs a slice of the
 // batch on its own workspace; gradients are summed in a fixed order, so a run is deterministic
 // for a given thread count).
 // Determinism and resume: the sample order of epoch e is a permutation drawn from
@@ -62,6 +62,9 @@ struct BcMetrics {
   double gripper_accuracy = 0;
   double within_2_bins = 0;   // |argmax - label| <= 2 over the 6 continuous dimensions
   double object_offset_rmse_m = 0;  // the localisation head's error (0 without aux_weight)
+  // Field by field: summing per-slice sums, or per-step means into a window.
+  BcMetrics& operator+=(const BcMetrics& o);
+  BcMetrics& operator/=(double n);
 };
 
 class BcTrainer {
@@ -97,8 +100,9 @@ class BcTrainer {
     TokenMatrix tokens;
     Vector weight, logp;
     BcMetrics sums;
-    Matrix aux_pred, aux_dpred, aux_dh1, aux_gw;  // localisation head: batch x 3, batch x hidden
-    Vector aux_gb;
+    Matrix aux_pred, aux_dh1;  // localisation head: its output (then error), dL/dh1
+    Matrix aux_xa;             // stays empty: the head has no adapter
+    LoraLinearGrad aux_grad;
   };
   bool has_aux() const { return config_.aux_weight > 0.0f; }
   void rebuild_params();
@@ -115,8 +119,8 @@ class BcTrainer {
   std::vector<ActionTokenizer::Tokens> label_tokens_;
   std::vector<Slot> slots_;
   CompactVlaGrad total_grad_;
-  Matrix aux_w_, aux_gw_;  // 3 x hidden
-  Vector aux_b_, aux_gb_;
+  LoraLinear aux_;  // the localisation head, hidden -> 3 (no adapter)
+  LoraLinearGrad aux_grad_;
   std::vector<ParamRef> params_;
   AdamW optimizer_;
   int step_ = 0, steps_per_epoch_ = 0, total_steps_ = 0;
