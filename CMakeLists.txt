@@ -19,26 +19,18 @@ endif()
 # with that advice (common/src/simd_guard.cpp) instead of dying on an illegal instruction.
 set(TTVLA_SIMD "auto" CACHE STRING "SIMD level passed to -march (auto, x86-64, x86-64-v3, x86-64-v4, native)")
 if(TTVLA_SIMD STREQUAL "auto")
-  include(CheckCXXSourceRuns)
-  check_cxx_source_runs([[
-    int main() {
-      __builtin_cpu_init();
-      return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw") &&
-             __builtin_cpu_supports("avx512cd") && __builtin_cpu_supports("avx512dq") &&
-             __builtin_cpu_supports("avx512vl") ? 0 : 1;
-    }]] TTVLA_HOST_HAS_X86_64_V4)
-  check_cxx_source_runs([[
-    int main() {
-      __builtin_cpu_init();
-      return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") ? 0 : 1;
-    }]] TTVLA_HOST_HAS_X86_64_V3)
-  if(TTVLA_HOST_HAS_X86_64_V4)
-    set(TTVLA_SIMD_LEVEL x86-64-v4)
-  elseif(TTVLA_HOST_HAS_X86_64_V3)
-    set(TTVLA_SIMD_LEVEL x86-64-v3)
-  else()
-    set(TTVLA_SIMD_LEVEL x86-64)
-  endif()
+  # The start-up guard decides: built at a level, it exits 0 only on a CPU that runs that level.
+  file(WRITE ${CMAKE_BINARY_DIR}/simd_probe/main.cpp "int main() { return 0; }\n")
+  set(TTVLA_SIMD_LEVEL x86-64)
+  foreach(level x86-64-v4 x86-64-v3)
+    try_run(TTVLA_SIMD_PROBE_RUN_${level} TTVLA_SIMD_PROBE_BUILD_${level} ${CMAKE_BINARY_DIR}/simd_probe/${level}
+            SOURCES ${CMAKE_SOURCE_DIR}/common/src/simd_guard.cpp ${CMAKE_BINARY_DIR}/simd_probe/main.cpp
+            COMPILE_DEFINITIONS -march=${level})
+    if(TTVLA_SIMD_PROBE_BUILD_${level} AND TTVLA_SIMD_PROBE_RUN_${level} EQUAL 0)
+      set(TTVLA_SIMD_LEVEL ${level})
+      break()
+    endif()
+  endforeach()
 else()
   set(TTVLA_SIMD_LEVEL ${TTVLA_SIMD})
 endif()
@@ -54,8 +46,9 @@ set(TTVLA_NUMERIC_FLAGS -O3 -march=${TTVLA_SIMD_LEVEL})
 # Eigen puts a product's packing buffers on the stack below this size and on the heap above it.
 # At AVX-512 the policy's convolution GEMMs need ~144 KiB, over the 128 KiB default: without
 # this, every forward would allocate (the serving path must not). Global, like the SIMD flags,
-# so that every translation unit instantiates Eigen the same way.
-add_compile_definitions(EIGEN_STACK_ALLOCATION_LIMIT=524288)
+# so that every translation unit instantiates Eigen the same way. TTVLA_SIMD_LEVEL names the
+# level in benchmark reports and in the start-up guard's message.
+add_compile_definitions(EIGEN_STACK_ALLOCATION_LIMIT=524288 TTVLA_SIMD_LEVEL="${TTVLA_SIMD_LEVEL}")
 # Designated initializers leave defaulted members out on purpose: no missing-initializer noise.
 add_compile_options(-Wall -Wextra -Wno-unused-parameter -Wno-missing-field-initializers ${TTVLA_NUMERIC_FLAGS})
 

@@ -5,7 +5,6 @@ add_library(ttvla_common ${TTVLA_COMMON_SOURCES})
 # The SIMD guard runs before main in every executable that uses ttvla_common (directly or not):
 # an interface source, since a static library's object nobody references would not be linked.
 add_library(ttvla_simd_guard OBJECT ${CMAKE_CURRENT_SOURCE_DIR}/src/simd_guard.cpp)
-target_compile_definitions(ttvla_simd_guard PRIVATE TTVLA_SIMD_LEVEL="${TTVLA_SIMD_LEVEL}")
 target_sources(ttvla_common INTERFACE $<TARGET_OBJECTS:ttvla_simd_guard>)
 target_include_directories(ttvla_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ttvla_common PUBLIC spdlog::spdlog yaml-cpp Eigen3::Eigen Threads::Threads)
@@ -13,8 +12,7 @@ target_compile_definitions(ttvla_common PUBLIC
   TTVLA_SOURCE_ASSETS_DIR="${TTVLA_SOURCE_ASSETS_DIR}"
   TTVLA_SOURCE_DEPLOY_DIR="${TTVLA_SOURCE_DEPLOY_DIR}"
   TTVLA_SOURCE_SIM_DIR="${CMAKE_SOURCE_DIR}/sim"
-  TTVLA_SOURCE_MODELS_DIR="${CMAKE_SOURCE_DIR}/models"
-  TTVLA_SIMD_LEVEL="${TTVLA_SIMD_LEVEL}")
+  TTVLA_SOURCE_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dds/CMakeLists.txt)
   add_subdirectory(dds)

@@ -1,8 +1,13 @@
 // Stops a binary built for a SIMD level its CPU lacks (say x86-64-v4, AVX-512, on an AVX2-only
 // machine) before any of its code runs, with the fix, instead of an illegal-instruction crash
-// somewhere in Eigen. Linked into every executable that uses ttvla_common (see CMakeLists.txt).
+// somewhere in Eigen. Linked into every executable that uses ttvla_common (common/CMakeLists.txt);
+// the build's TTVLA_SIMD=auto also runs it, built at each level, to pick the level the host runs.
 #include <cstdio>
 #include <cstdlib>
+
+#ifndef TTVLA_SIMD_LEVEL
+#define TTVLA_SIMD_LEVEL "this level"  // the build's probe compiles this file on its own
+#endif
 
 namespace {
 

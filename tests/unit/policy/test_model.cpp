@@ -137,51 +137,41 @@ TEST(CompactVla, EntropyGradientThroughTheModel) {
     test::expect_gradient_matches(p.name, p.value, p.grad, p.size, loss, rng, 6, 1e-2f, 3e-2, 2e-3);
 }
 
-TEST(CompactVla, BaseGradientMatchesFiniteDifference) {
-  Rng rng(22);
+// Every base weight's gradient of sum_i w_i logp_i against finite differences. With with_extra,
+// the loss also has sum(G . h1) for a fixed random G: an auxiliary head's gradient on fc1's
+// activations (behaviour cloning's localisation loss), passed to backward as extra_dh1; the
+// layers above fc1 do not see it and are left out.
+void expect_base_gradients_match(uint64_t seed, bool with_extra) {
+  Rng rng(seed);
   CompactVla model = make_model(rng, {});
   Batch batch = make_batch(model, 2, 16, 12, rng);
   const TokenMatrix tokens = random_tokens(2, rng);
   Vector weight = Vector::Ones(2);
   VlaWorkspace ws;
+  Matrix g;
+  if (with_extra) {
+    model.forward(batch.inputs, ws);
+    g.resize(ws.h1.rows(), ws.h1.cols());
+    fill_normal(g, rng, 0.3);
+  }
   auto loss = [&] {
     model.forward(batch.inputs, ws);
-    return test::weighted_log_prob(ws.log_probs, tokens, weight);
+    const double logp = test::weighted_log_prob(ws.log_probs, tokens, weight);
+    return with_extra ? logp + double((g.array() * ws.h1.array()).sum()) : logp;
   };
   loss();
   CompactVlaGrad grad;
   model.init_grad(grad);
-  model.backward_log_prob(tokens, weight, ws, grad, /*train_base=*/true);
+  model.backward_log_prob(tokens, weight, ws, grad, /*train_base=*/true, with_extra ? &g : nullptr);
   for (const ParamRef& p : model.base_params(grad)) {
+    if (with_extra && (p.name.rfind("fc2", 0) == 0 || p.name.rfind("head", 0) == 0)) continue;
     test::expect_directional_derivative(p.name, p.value, p.grad, test::random_direction(p.size, rng), loss);
   }
 }
 
-// An auxiliary head's gradient on fc1's activations (behaviour cloning's localisation loss)
-// joins the log-likelihood's: d/dtheta [sum_i w_i logp_i + sum(G . h1)] for a fixed G.
-TEST(CompactVla, ExtraGradientOnFc1ActivationsReachesEveryBaseWeight) {
-  Rng rng(24);
-  CompactVla model = make_model(rng, {});
-  Batch batch = make_batch(model, 2, 16, 12, rng);
-  const TokenMatrix tokens = random_tokens(2, rng);
-  Vector weight = Vector::Ones(2);
-  VlaWorkspace ws;
-  model.forward(batch.inputs, ws);
-  Matrix g(ws.h1.rows(), ws.h1.cols());
-  fill_normal(g, rng, 0.3);
-  auto loss = [&] {
-    model.forward(batch.inputs, ws);
-    return test::weighted_log_prob(ws.log_probs, tokens, weight) + double((g.array() * ws.h1.array()).sum());
-  };
-  loss();
-  CompactVlaGrad grad;
-  model.init_grad(grad);
-  model.backward_log_prob(tokens, weight, ws, grad, /*train_base=*/true, &g);
-  for (const ParamRef& p : model.base_params(grad)) {
-    if (p.name.rfind("fc2", 0) == 0 || p.name.rfind("head", 0) == 0) continue;  // above fc1: unaffected
-    test::expect_directional_derivative(p.name, p.value, p.grad, test::random_direction(p.size, rng), loss);
-  }
-}
+TEST(CompactVla, BaseGradientMatchesFiniteDifference) { expect_base_gradients_match(22, false); }
+
+TEST(CompactVla, ExtraGradientOnFc1ActivationsReachesEveryBaseWeight) { expect_base_gradients_match(24, true); }
 
 TEST(CompactVla, DefaultTargetsStopAtTheFusionLayers) {
   Rng rng(23);
