@@ -232,16 +232,16 @@ void CompactVla::preprocess(const std::vector<VlaInput>& batch, VlaWorkspace& ws
   const int n = static_cast<int>(batch.size());
   const int ow = config_.image_w, oh = config_.image_h;
   const int iw = batch[0].width, ih = batch[0].height;
+  ws.image.resize(static_cast<Eigen::Index>(n) * oh * ow, 3);
+  if (iw % ow == 0 && ih % oh == 0 && iw / ow == ih / oh && iw / ow <= 16) {
+    box_downscale(batch, iw / ow, ws);
+    return;
+  }
   if (iw != ws.taps_in_w || ih != ws.taps_in_h) {
     area_taps(iw, ow, ws.tap_x_first, ws.tap_x_offset, ws.tap_x_count, ws.tap_x_weight);
     area_taps(ih, oh, ws.tap_y_first, ws.tap_y_offset, ws.tap_y_count, ws.tap_y_weight);
     ws.taps_in_w = iw;
     ws.taps_in_h = ih;
-  }
-  ws.image.resize(static_cast<Eigen::Index>(n) * oh * ow, 3);
-  if (iw % ow == 0 && ih % oh == 0 && iw / ow == ih / oh && iw / ow <= 16) {
-    box_downscale(batch, iw / ow, ws);
-    return;
   }
   ws.row_pass.resize(static_cast<size_t>(ih) * ow * 3);
   for (int s = 0; s < n; ++s) {
