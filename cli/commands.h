@@ -30,6 +30,8 @@ void add_eval_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_up_command(CLI::App& app);
 void add_verify_reference_command(CLI::App& app);
+// record, replay, topic, mcap
+void add_record_commands(CLI::App& app);
 void add_train_command(CLI::App& app, int argc, char** argv);
 void run_bench_policy(const std::string& json_path, int iterations);
 void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights);

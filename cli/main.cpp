@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   ttvla::cli::add_bench_command(app);
   ttvla::cli::add_up_command(app);
   ttvla::cli::add_verify_reference_command(app);
+  ttvla::cli::add_record_commands(app);
   ttvla::cli::add_train_command(app, argc, argv);
   try {
     app.parse(argc, argv);

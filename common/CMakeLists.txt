@@ -14,6 +14,8 @@ target_compile_definitions(ttvla_common PUBLIC
   TTVLA_SOURCE_SIM_DIR="${CMAKE_SOURCE_DIR}/sim"
   TTVLA_SOURCE_MODELS_DIR="${CMAKE_SOURCE_DIR}/models")
 
+add_subdirectory(mcap)
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/dds/CMakeLists.txt)
   add_subdirectory(dds)
+  add_subdirectory(record)
 endif()

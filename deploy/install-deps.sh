@@ -11,10 +11,16 @@ PACKAGES=(
   # numeric, physics, assets, rendering
   libeigen3-dev libode-dev libassimp-dev libosmesa6-dev libopencv-dev
   # plumbing
-  libyaml-cpp-dev libspdlog-dev nlohmann-json3-dev libcli11-dev libzstd-dev zstd
+  libyaml-cpp-dev libspdlog-dev nlohmann-json3-dev libcli11-dev libzstd-dev zstd zlib1g-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
 )
+
+# The MCAP cross-check (tests/mcap_reader) runs the reference TypeScript reader on Node.js; a
+# machine without node gets Debian's.
+if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
+  PACKAGES+=(nodejs npm)
+fi
 
 for arg in "$@"; do
   case "$arg" in

@@ -17,6 +17,7 @@ function(ttvla_add_test_folder folder label)
 endfunction()
 
 ttvla_add_test_folder(unit/common unit ttvla_common)
+ttvla_add_test_folder(unit/mcap unit ttvla_mcap)
 ttvla_add_test_folder(unit/sim unit ttvla_sim zstd::libzstd_shared)
 if(TARGET ttvla_policy)
   ttvla_add_test_folder(unit/policy unit ttvla_policy opencv_imgproc)

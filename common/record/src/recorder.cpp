@@ -1,0 +1,198 @@
+// Recorder: raw DDS readers hand each sample's bytes to a queue (a copy, nothing else, so the
+// DDS threads that also feed the services are never held up by compression or disk); one
+// writer thread turns the queue into MCAP messages.
+#include "ttvla/record/record.h"
+
+#include <spdlog/spdlog.h>
+
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <mutex>
+#include <thread>
+
+namespace ttvla::record {
+
+namespace {
+
+int64_t realtime_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+struct Item {
+  size_t topic_index = 0;
+  std::vector<uint8_t> bytes;
+  uint64_t log_time_ns = 0;
+  uint64_t publish_time_ns = 0;
+  uint32_t sequence = 0;
+};
+
+}  // namespace
+
+struct Recorder::Impl {
+  std::string path;
+  RecorderOptions options;
+  std::vector<dds::TopicSpec> specs;
+  std::vector<uint16_t> channel_ids;  // per spec
+  uint16_t image_channel = 0;
+  mcap::Writer writer;
+
+  mutable std::mutex mutex;
+  std::condition_variable wake;
+  std::condition_variable drained;
+  std::deque<Item> queue;
+  size_t queued_bytes = 0;
+  bool stopping = false;
+  uint64_t flush_requests = 0, flushes_done = 0;
+  std::vector<TopicCounts> counts;  // per spec
+  uint64_t images_written = 0;
+  std::atomic<uint64_t> bytes_written{0};  // the writer's count, published by the writer thread
+
+  std::vector<std::unique_ptr<dds::RawReader>> readers;
+  std::thread thread;
+  bool stopped = false;
+
+  Impl(const std::string& p, RecorderOptions o) : path(p), options(std::move(o)), writer(p, options.mcap) {}
+
+  void enqueue(size_t topic_index, const dds::RawSample& sample) {
+    Item item;
+    item.topic_index = topic_index;
+    item.log_time_ns = static_cast<uint64_t>(sample.reception_timestamp_ns > 0 ? sample.reception_timestamp_ns : realtime_ns());
+    item.publish_time_ns = static_cast<uint64_t>(sample.source_timestamp_ns);
+    item.sequence = static_cast<uint32_t>(sample.writer_sequence);
+    std::lock_guard<std::mutex> lock(mutex);
+    ++counts[topic_index].received;
+    if (queued_bytes + sample.size > options.queue_limit_bytes) {
+      if (counts[topic_index].dropped++ == 0)
+        spdlog::warn("record: the writer is behind by {} MiB: dropping {} samples (counted)", queued_bytes >> 20,
+                     specs[topic_index].topic);
+      return;
+    }
+    item.bytes.assign(sample.bytes, sample.bytes + sample.size);
+    queued_bytes += sample.size;
+    queue.push_back(std::move(item));
+    wake.notify_one();
+  }
+
+  void write_loop() {
+    std::unique_lock<std::mutex> lock(mutex);
+    while (true) {
+      wake.wait(lock, [&] { return stopping || !queue.empty() || flush_requests > flushes_done; });
+      while (!queue.empty()) {
+        Item item = std::move(queue.front());
+        queue.pop_front();
+        queued_bytes -= item.bytes.size();
+        lock.unlock();
+        write_item(item);
+        bytes_written = writer.bytes_written();
+        lock.lock();
+        ++counts[item.topic_index].written;
+      }
+      if (flush_requests > flushes_done) {
+        const uint64_t target = flush_requests;
+        lock.unlock();
+        writer.flush();
+        lock.lock();
+        flushes_done = target;
+        drained.notify_all();
+      }
+      if (stopping && queue.empty()) return;
+    }
+  }
+
+  void write_item(const Item& item) {
+    writer.write(channel_ids[item.topic_index], item.sequence, item.log_time_ns, item.publish_time_ns, item.bytes.data(),
+                 item.bytes.size());
+    if (image_channel != 0 && specs[item.topic_index].topic == dds::topic::kObservation) {
+      // The frame's capture time is the observation's publish time (both CLOCK_REALTIME here).
+      const std::vector<uint8_t> image = raw_image_from_observation(item.bytes.data(), item.bytes.size(), item.publish_time_ns);
+      if (!image.empty()) {
+        writer.write(image_channel, item.sequence, item.log_time_ns, item.publish_time_ns, image.data(), image.size());
+        ++images_written;
+      }
+    }
+  }
+};
+
+Recorder::Recorder(dds::Participant& participant, const std::string& path, RecorderOptions options)
+    : impl_(std::make_unique<Impl>(path, std::move(options))) {
+  Impl& s = *impl_;
+  s.specs = select_topics(s.options.topics);
+  s.counts.resize(s.specs.size());
+  std::map<std::string, uint16_t> schema_ids;
+  for (const auto& spec : s.specs) {
+    auto [it, inserted] = schema_ids.emplace(spec.type_name, 0);
+    if (inserted) it->second = s.writer.add_schema(spec.type_name, "omgidl", contract_idl());
+    s.channel_ids.push_back(s.writer.add_channel(it->second, spec.topic, "cdr", channel_metadata(participant, spec)));
+    if (s.options.images && spec.topic == dds::topic::kObservation) {
+      const uint16_t image_schema = s.writer.add_schema(kImageSchemaName, "omgidl", foxglove_raw_image_idl());
+      s.image_channel = s.writer.add_channel(image_schema, kImageTopic, "cdr",
+                                             {{"source_topic", spec.topic}, {"encoding", "rgb8"}});
+    }
+  }
+  s.thread = std::thread([this] { impl_->write_loop(); });
+  for (size_t i = 0; i < s.specs.size(); ++i)
+    s.readers.push_back(std::make_unique<dds::RawReader>(
+        participant, s.specs[i], [this, i](const dds::RawSample& sample) { impl_->enqueue(i, sample); }));
+}
+
+Recorder::~Recorder() {
+  try {
+    stop();
+  } catch (const std::exception& e) {
+    spdlog::error("record: closing {} failed: {}", impl_->path, e.what());
+  }
+}
+
+void Recorder::stop() {
+  Impl& s = *impl_;
+  if (s.stopped) return;
+  s.stopped = true;
+  s.readers.clear();  // no callback runs after this
+  {
+    std::lock_guard<std::mutex> lock(s.mutex);
+    s.stopping = true;
+  }
+  s.wake.notify_one();
+  s.thread.join();
+  s.writer.close();
+  s.bytes_written = s.writer.bytes_written();
+}
+
+void Recorder::flush() {
+  Impl& s = *impl_;
+  std::unique_lock<std::mutex> lock(s.mutex);
+  if (s.stopping) return;
+  const uint64_t target = ++s.flush_requests;
+  s.wake.notify_one();
+  s.drained.wait(lock, [&] { return s.flushes_done >= target; });
+}
+
+bool Recorder::wait_for_writers(size_t count, std::chrono::milliseconds timeout) const {
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (true) {
+    bool all = true;
+    for (const auto& reader : impl_->readers) all &= reader->matched() >= count;
+    if (all) return true;
+    if (std::chrono::steady_clock::now() >= deadline) return false;
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+}
+
+std::map<std::string, TopicCounts> Recorder::counts() const {
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  std::map<std::string, TopicCounts> out;
+  for (size_t i = 0; i < impl_->specs.size(); ++i) {
+    out[impl_->specs[i].topic] = impl_->counts[i];
+    if (i < impl_->readers.size()) out[impl_->specs[i].topic].lost = impl_->readers[i]->lost();
+  }
+  if (impl_->image_channel) out[kImageTopic].written = impl_->images_written;
+  return out;
+}
+
+uint64_t Recorder::bytes_written() const { return impl_->bytes_written.load(); }
+
+const std::string& Recorder::path() const { return impl_->path; }
+
+}  // namespace ttvla::record
