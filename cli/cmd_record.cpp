@@ -242,44 +242,15 @@ void run_info(const std::string& file) {
   }
 }
 
-// `mcap diff`: decodes both files' contract channels and reports, per topic, the counts and the
-// first messages whose fields differ (fields that vary from run to run by nature are ignored:
-// latencies and capture stamps). Exit 1 when they differ.
-bool run_diff(const std::string& a, const std::string& b, int max_shown) {
-  auto load = [](const std::string& file) {
-    mcap::Reader reader(file);
-    std::map<std::string, std::vector<nlohmann::json>> by_topic;
-    mcap::MessageView m;
-    while (reader.next(m)) {
-      const auto& channel = reader.channels().at(m.channel_id);
-      const dds::TopicSpec* spec = dds::find_contract_topic(channel.topic);
-      if (!spec) continue;
-      nlohmann::json j = record::to_json(*spec, m.data, m.size);
-      j.erase("latency_us");
-      j.erase("stamp_ns");
-      by_topic[channel.topic].push_back(std::move(j));
-    }
-    return by_topic;
-  };
-  const auto left = load(a), right = load(b);
-  std::set<std::string> topics;
-  for (const auto& [t, v] : left) topics.insert(t);
-  for (const auto& [t, v] : right) topics.insert(t);
+// `mcap diff`: per topic, the counts and the fields of the first messages that differ (see
+// record::DiffOptions for what is normalised). Exit 1 when the files differ.
+bool run_diff(const std::string& a, const std::string& b, const record::DiffOptions& options) {
   bool same = true;
-  for (const auto& topic : topics) {
-    const auto& l = left.count(topic) ? left.at(topic) : std::vector<nlohmann::json>{};
-    const auto& r = right.count(topic) ? right.at(topic) : std::vector<nlohmann::json>{};
-    int differing = 0;
-    for (size_t i = 0; i < std::min(l.size(), r.size()); ++i) {
-      if (l[i] == r[i]) continue;
-      if (differing++ < max_shown) {
-        std::printf("%s #%zu:\n  - %s\n  + %s\n", topic.c_str(), i, l[i].dump().c_str(), r[i].dump().c_str());
-      }
-    }
-    const bool topic_same = differing == 0 && l.size() == r.size();
-    std::printf("%-28s %s: %zu vs %zu messages, %d differ\n", topic.c_str(), topic_same ? "same" : "CHANGED", l.size(),
-                r.size(), differing);
-    same &= topic_same;
+  for (const auto& d : record::diff_recordings(a, b, options)) {
+    for (const auto& line : d.shown) std::printf("  %s %s\n", d.topic.c_str(), line.c_str());
+    std::printf("%-28s %s: %zu vs %zu messages, %zu differ\n", d.topic.c_str(), d.same() ? "same" : "CHANGED", d.left,
+                d.right, d.differing);
+    same &= d.same();
   }
   return same;
 }
@@ -343,6 +314,22 @@ void add_record_commands(CLI::App& app) {
     std::printf("%s: ok (%llu messages, %u chunks)\n", verify_file.c_str(),
                 static_cast<unsigned long long>(reader.statistics().message_count), reader.statistics().chunk_count);
   });
+  static std::string cat_file, cat_topics;
+  CLI::App* cat = mcap_cmd->add_subcommand("cat", "every message as a JSON line, in file order");
+  cat->add_option("file", cat_file, "MCAP file")->required()->check(CLI::ExistingFile);
+  cat->add_option("--topics", cat_topics, "comma-separated topics (default: all contract topics)");
+  cat->callback([] {
+    const std::vector<dds::TopicSpec> selected = record::select_topics(split_list(cat_topics));
+    mcap::Reader reader(cat_file);
+    mcap::MessageView m;
+    while (reader.next(m)) {
+      const std::string& topic = reader.channels().at(m.channel_id).topic;
+      for (const auto& spec : selected)
+        if (spec.topic == topic)
+          std::printf("%s\n", nlohmann::json{{"log_time_ns", m.log_time_ns}, {"topic", topic},
+                                             {"message", record::to_json(spec, m.data, m.size)}}.dump().c_str());
+    }
+  });
   static std::string recover_in, recover_out;
   CLI::App* recover = mcap_cmd->add_subcommand("recover", "salvage the complete chunks of a truncated or damaged file");
   recover->add_option("in", recover_in, "damaged MCAP file")->required()->check(CLI::ExistingFile);
@@ -356,13 +343,18 @@ void add_record_commands(CLI::App& app) {
                 static_cast<unsigned long long>(r.bytes_dropped), r.stop_reason.c_str());
   });
   static std::string diff_a, diff_b;
-  static int diff_shown = 3;
+  static record::DiffOptions diff_options;
+  static std::string diff_topics;
   CLI::App* diff = mcap_cmd->add_subcommand("diff", "compare two recordings message by message (exit 1 when they differ)");
   diff->add_option("a", diff_a, "first MCAP file")->required()->check(CLI::ExistingFile);
   diff->add_option("b", diff_b, "second MCAP file")->required()->check(CLI::ExistingFile);
-  diff->add_option("--show", diff_shown, "differing messages shown per topic")->capture_default_str();
+  diff->add_option("--show", diff_options.max_shown, "differing messages shown per topic")->capture_default_str();
+  diff->add_option("--topics", diff_topics, "comma-separated topics to compare (default: all)");
+  diff->add_option("--tolerance", diff_options.float_tolerance, "relative tolerance of floating-point fields")
+      ->capture_default_str()->check(CLI::NonNegativeNumber);
   diff->callback([] {
-    if (!run_diff(diff_a, diff_b, diff_shown)) throw CLI::RuntimeError(1);
+    diff_options.topics = split_list(diff_topics);
+    if (!run_diff(diff_a, diff_b, diff_options)) throw CLI::RuntimeError(1);
   });
 }
 

@@ -4,8 +4,36 @@
 #include <cstdio>
 #include <exception>
 
+#include <nlohmann/json.hpp>
+
 #include "commands.h"
 #include "ttvla/common/log.h"
+#include "ttvla/policy/actor.h"
+#include "ttvla/policy/model.h"
+
+namespace {
+
+// `ttvla version`: what a recording or a benchmark depends on: the build's SIMD level (floating
+// point results are exact only between builds of one level) and the shipped policy.
+void add_version_command(CLI::App& app) {
+  static std::string weights = ttvla::policy::default_model_path();
+  static bool as_json = false;
+  CLI::App* cmd = app.add_subcommand("version", "the version, SIMD level and shipped policy of this build");
+  cmd->add_option("--weights", weights, "policy weights to identify")->capture_default_str();
+  cmd->add_flag("--json", as_json, "print JSON");
+  cmd->callback([] {
+    const std::string id = ttvla::policy::CompactVla::load(weights).base_model_id();
+    if (as_json) {
+      std::printf("%s\n", nlohmann::json{{"version", TTVLA_VERSION}, {"simd_level", TTVLA_SIMD_LEVEL},
+                                         {"weights", weights}, {"base_model_id", id}}.dump(1).c_str());
+    } else {
+      std::printf("ttvla %s, SIMD level %s\npolicy %s: base_model_id %s\n", TTVLA_VERSION, TTVLA_SIMD_LEVEL,
+                  weights.c_str(), id.c_str());
+    }
+  });
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   ttvla::init_logging("ttvla");
@@ -23,6 +51,7 @@ int main(int argc, char** argv) {
   ttvla::cli::add_verify_reference_command(app);
   ttvla::cli::add_record_commands(app);
   ttvla::cli::add_train_command(app, argc, argv);
+  add_version_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -217,6 +217,10 @@ RawWriter::RawWriter(Participant& participant, const TopicSpec& spec, const std:
   if (impl_->participant->publisher->get_datawriter_qos_from_profile(profile_name, qos) != ReturnCode_t::RETCODE_OK)
     throw DdsError("data_writer profile '" + profile_name + "' (topic " + spec.topic + ") not found in the profiles file");
   qos.data_sharing().off();
+  // Readers acknowledge on the writer's heartbeat: a short period makes wait_for_acknowledgments
+  // (the pacing of a fast replay) return within milliseconds instead of the default 3 s. The
+  // periodic heartbeat only runs while samples are unacknowledged.
+  qos.reliable_writer_qos().times.heartbeatPeriod = eprosima::fastrtps::Duration_t(0, 2'000'000);
   impl_->writer = impl_->participant->publisher->create_datawriter(topic, qos);
   if (!impl_->writer) throw DdsError("cannot create the raw writer of " + spec.topic + " with profile '" + profile_name + "'");
 }

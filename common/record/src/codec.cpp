@@ -98,7 +98,7 @@ TTVLA_RECORD_CODEC(SimState)
 namespace {
 
 std::string hex64(uint64_t value) {
-  char text[24];
+  char text[32];
   std::snprintf(text, sizeof text, "fnv1a64:%016llx", static_cast<unsigned long long>(value));
   return text;
 }
@@ -147,7 +147,9 @@ nlohmann::json json_of(const msg::LoraDelta& m) {
   nlohmann::json tensors = nlohmann::json::array();
   for (const auto& t : m.tensors())
     tensors.push_back({{"name", t.name()}, {"rows", t.rows()}, {"cols", t.cols()}, {"rank", t.rank()}, {"alpha", t.alpha()},
-                       {"A_norm", l2_norm(t.A())}, {"B_norm", l2_norm(t.B())}});
+                       {"A_norm", l2_norm(t.A())}, {"B_norm", l2_norm(t.B())},
+                       {"A_hash", hex64(fnv1a64(t.A().data(), t.A().size() * sizeof(float)))},
+                       {"B_hash", hex64(fnv1a64(t.B().data(), t.B().size() * sizeof(float)))}});
   return {{"schema_version", m.schema_version()}, {"base_model_id", m.base_model_id()}, {"version", m.version()},
           {"episode_id", m.episode_id()}, {"after_step", m.after_step()}, {"tensors", tensors},
           {"checksum", hex64(m.checksum())}};

@@ -69,6 +69,30 @@ std::map<std::string, std::string> channel_metadata(const dds::Participant& part
 // Throws std::invalid_argument naming an unknown topic and the known ones.
 std::vector<dds::TopicSpec> select_topics(const std::vector<std::string>& names);
 
+// Comparing recordings (`ttvla mcap diff`, the replay tests): messages of each topic in file
+// order, in their JSON form, field by field.
+struct DiffOptions {
+  std::vector<std::string> topics;  // empty: every contract topic
+  // Fields (by name, at any depth) that vary from run to run by nature: latencies and capture
+  // stamps.
+  std::vector<std::string> ignore_fields = {"latency_us", "stamp_ns"};
+  // Episode ids are time-based: compare them by order of first appearance in each file. This
+  // also leaves out LoraDelta.checksum, which covers the id (A_hash and B_hash compare content).
+  bool renumber_episodes = true;
+  // Floating-point fields (not integers) within tolerance * max(1, |a|, |b|) count as equal.
+  double float_tolerance = 0.0;
+  size_t max_shown = 3;  // differing messages listed per topic
+};
+struct TopicDiff {
+  std::string topic;
+  size_t left = 0, right = 0;      // messages in each file
+  size_t differing = 0;            // of the first min(left, right)
+  std::vector<std::string> shown;  // "#index /field: a -> b", for the first max_shown messages
+  bool same() const { return differing == 0 && left == right; }
+};
+// One entry per topic present in either file. Throws mcap::McapError when a file cannot be read.
+std::vector<TopicDiff> diff_recordings(const std::string& a, const std::string& b, const DiffOptions& options = {});
+
 struct RecorderOptions {
   std::vector<std::string> topics;  // empty: every contract topic
   bool images = true;               // also write camera frames as foxglove::RawImage
@@ -111,7 +135,10 @@ class Recorder {
 enum class ReplayMode {
   kRecorded,  // at the recorded pace (times `rate`)
   kFast,      // as fast as the matched reliable readers acknowledge
-  kLockstep,  // after each observation, wait for the live services' answers (action, progress)
+  // In the loop's causal order (by episode and step, not by the recorder's arrival order), and
+  // before each observation (or sim state, when observations are not replayed) wait for the live
+  // services' answers of earlier steps that the recording holds: actions, progress, adapters.
+  kLockstep,
 };
 
 struct ReplayOptions {
@@ -123,12 +150,12 @@ struct ReplayOptions {
   // How many readers each topic waits for before the first message (0: none), and for how long.
   size_t wait_for_readers = 0;
   std::chrono::milliseconds match_timeout{10000};
-  std::chrono::milliseconds answer_timeout{10000};  // kLockstep: per observation
+  std::chrono::milliseconds answer_timeout{10000};  // kLockstep: per answer
 };
 
 struct ReplayReport {
   std::map<std::string, uint64_t> published;  // per topic
-  uint64_t answers_missing = 0;              // kLockstep: observations whose answers timed out
+  uint64_t answers_missing = 0;              // kLockstep: answers that timed out
   double wall_s = 0;
   double recorded_s = 0;                     // log-time span of the replayed messages
 };
