@@ -182,18 +182,20 @@ void run_bench_sim(const BenchOptions& o) {
 
 void add_bench_command(CLI::App& app) {
   auto opts = std::make_shared<BenchOptions>();
-  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim, policy, loop)");
+  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim, policy, loop, record)");
   opts->files.add_options(cmd);
-  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim", "policy", "loop"}));
+  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim", "policy", "loop", "record"}));
   cmd->add_option("--json", opts->json_path, "also write the figures to this JSON file");
   cmd->add_option("--episodes", opts->episodes, "expert episodes per measurement")->capture_default_str();
-  cmd->add_option("--weights", opts->weights, "loop: the policy's weights")->capture_default_str();
+  cmd->add_option("--weights", opts->weights, "loop, record: the policy's weights")->capture_default_str();
   cmd->add_option("--iterations", opts->iterations, "policy: timed iterations per figure")->capture_default_str();
   cmd->callback([opts] {
     if (opts->what == "policy")
       run_bench_policy(opts->json_path, opts->iterations);
     else if (opts->what == "loop")
       run_bench_loop(opts->files, opts->json_path, opts->episodes, opts->weights);
+    else if (opts->what == "record")
+      run_bench_record(opts->files, opts->json_path, opts->episodes, opts->weights);
     else
       run_bench_sim(*opts);
   });

@@ -123,6 +123,7 @@ struct ReplayCliOptions {
   bool fast = false, lockstep = false;
   double start_s = -1, end_s = -1;
   size_t wait_for_readers = 0;
+  std::string answers_out;
 };
 
 void run_replay(const ReplayCliOptions& o) {
@@ -137,6 +138,8 @@ void run_replay(const ReplayCliOptions& o) {
   if (o.start_s >= 0) options.start_s = o.start_s;
   if (o.end_s >= 0) options.end_s = o.end_s;
   options.wait_for_readers = o.wait_for_readers;
+  if (!o.answers_out.empty() && !o.lockstep) throw std::invalid_argument("--answers-out needs --lockstep");
+  options.answers_path = o.answers_out;
   record::Replayer replayer(participant, o.file, options);
   std::atomic<bool> stop{false};
   std::thread watcher([&] {
@@ -274,10 +277,11 @@ void add_record_commands(CLI::App& app) {
   replay->add_option("--topics", replay_options.topics, "comma-separated topics (default: every recorded ttvla topic)");
   replay->add_option("--rate", replay_options.rate, "speed factor of the recorded pace")->capture_default_str();
   replay->add_flag("--fast", replay_options.fast, "as fast as the readers acknowledge");
-  replay->add_flag("--lockstep", replay_options.lockstep, "wait for the live services' action/progress after each observation");
+  replay->add_flag("--lockstep", replay_options.lockstep, "in the loop's order, waiting before each observation for the live services' answers of earlier steps");
   replay->add_option("--start", replay_options.start_s, "seconds after the first message to start at");
   replay->add_option("--end", replay_options.end_s, "seconds after the first message to stop at");
   replay->add_option("--wait-for-readers", replay_options.wait_for_readers, "readers each topic waits for first (10 s at most)");
+  replay->add_option("--answers-out", replay_options.answers_out, "--lockstep: write the live services' answers (actions, progress, adapters) to this MCAP file");
   replay->callback([] { run_replay(replay_options); });
 
   CLI::App* topic = app.add_subcommand("topic", "inspect the live DDS graph");

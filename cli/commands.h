@@ -35,6 +35,7 @@ void add_record_commands(CLI::App& app);
 void add_train_command(CLI::App& app, int argc, char** argv);
 void run_bench_policy(const std::string& json_path, int iterations);
 void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights);
+void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights);
 
 // The q-quantile (0..1) of `v` with linear interpolation; 0 for an empty vector.
 double percentile(std::vector<double> v, double q);

@@ -1,7 +1,7 @@
 // Replay-based tests of the services: the golden recording of the TT-VLA loop
 // (tests/data/golden/loop.mcap, made by scripts/regen-goldens.sh) is replayed in lockstep into one
-// service, run as its own process, and what the service publishes is recorded and compared with
-// what the recording holds, field by field:
+// service, run as its own process; the replayer records what the service answers, which is
+// compared with what the recording holds, field by field:
 //   ttvla-reward     sim states               -> progress: identical
 //   ttvla-learner    observations, actions,   -> adapters: identical versions, steps and
 //                    progress, commands          checksums
@@ -40,17 +40,6 @@ nlohmann::json golden_info() {
   return nlohmann::json::parse(in);
 }
 
-// Messages of `topic` in a recording.
-size_t count_messages(const std::string& path, const std::string& topic) {
-  mcap::Reader reader(path);
-  for (const auto& [id, channel] : reader.channels())
-    if (channel.topic == topic) {
-      auto it = reader.statistics().channel_message_counts.find(id);
-      return it == reader.statistics().channel_message_counts.end() ? 0 : it->second;
-    }
-  return 0;
-}
-
 class Replay : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -65,31 +54,23 @@ class Replay : public ::testing::Test {
                    info.at("simd_level").get<std::string>().c_str(), TTVLA_SIMD_LEVEL, kCrossSimdTolerance);
   }
 
-  // Starts `service`, replays `inputs` of the golden in lockstep, records `output` meanwhile and
-  // returns the recording of the output.
-  std::string replay_into(const std::string& service, const std::vector<std::string>& inputs, const std::string& output) {
+  // Starts `service` with `args`, replays `inputs` of the golden in lockstep and returns the
+  // recording of the service's answers (the replayer's own; lockstep waits for every one the
+  // golden holds).
+  std::string replay_into(const std::string& service, const std::vector<std::string>& inputs,
+                          std::vector<std::string> args = {}) {
     const std::string name = ::testing::UnitTest::GetInstance()->current_test_info()->name();
     ttvla::testing::isolate_dds("replay-" + name);
     const std::string out = test::scratch_path(name + ".mcap");
-    ttvla::testing::Service live(service, {}, test::scratch_path(name + ".log"));
-    dds::Participant recorder_participant({.name = "test-recorder"});
-    record::Recorder recorder(recorder_participant, out, {.topics = {output}, .images = false});
+    ttvla::testing::Service live(service, std::move(args), test::scratch_path(name + ".log"));
     dds::Participant replay_participant({.name = "test-replay"});
     record::Replayer replayer(replay_participant, kGolden,
                               {.mode = record::ReplayMode::kLockstep, .topics = inputs, .wait_for_readers = 1,
-                               .match_timeout = 30s});
+                               .match_timeout = 30s, .answers_path = out});
     EXPECT_TRUE(live.wait_for_log("ready on domain", 60s)) << live.log();
-    EXPECT_TRUE(recorder.wait_for_writers(1, 30s)) << service << " never offered " << output;
     const record::ReplayReport report = replayer.run();
-    EXPECT_EQ(report.answers_missing, 0u) << live.log();
-    // The last answers can still be on their way to the recorder.
-    const std::string topic = record::select_topics({output}).front().topic;
-    const uint64_t expected = count_messages(kGolden, topic);
-    const auto deadline = std::chrono::steady_clock::now() + 10s;
-    while (recorder.counts()[topic].written < expected && std::chrono::steady_clock::now() < deadline)
-      std::this_thread::sleep_for(10ms);
-    recorder.stop();
     log_ = live.log();
+    EXPECT_EQ(report.answers_missing, 0u) << log_;
     return out;
   }
 
@@ -122,42 +103,25 @@ class Replay : public ::testing::Test {
 };
 
 TEST_F(Replay, RewardServiceGivesTheRecordedProgress) {
-  const std::string out = replay_into("ttvla-reward", {"sim_state"}, "progress");
+  const std::string out = replay_into("ttvla-reward", {"sim_state"});
   expect_same(out, "progress", {});  // the oracle is a copy of the sim's staged progress: exact anywhere
 }
 
 TEST_F(Replay, LearnerGivesTheRecordedAdapters) {
-  const std::string out = replay_into("ttvla-learner", {"observation", "action", "progress", "episode_command"}, "lora_delta");
+  const std::string out = replay_into("ttvla-learner", {"observation", "action", "progress", "episode_command"});
   expect_same(out, "lora_delta", float_options());
 }
 
 TEST_F(Replay, InferenceGivesTheRecordedActions) {
-  const std::string out = replay_into("ttvla-inference", {"episode_command", "observation", "lora_delta"}, "action");
+  const std::string out = replay_into("ttvla-inference", {"episode_command", "observation", "lora_delta"});
   expect_same(out, "action", float_options());
 }
 
 // The replay tests can fail: a service that answers differently is caught, and the report says
 // where. Here the inference service samples with another seed mix than the golden's.
 TEST_F(Replay, ADifferentPolicyConfigurationIsReportedAsChangedActions) {
-  ttvla::testing::isolate_dds("replay-changed");
-  const std::string out = test::scratch_path("changed.mcap");
-  {
-    ttvla::testing::Service live("ttvla-inference", {"--sampling-seed", "12345"}, test::scratch_path("changed.log"));
-    dds::Participant recorder_participant({.name = "test-recorder"});
-    record::Recorder recorder(recorder_participant, out, {.topics = {"action"}, .images = false});
-    dds::Participant replay_participant({.name = "test-replay"});
-    record::Replayer replayer(replay_participant, kGolden,
-                              {.mode = record::ReplayMode::kLockstep,
-                               .topics = {"episode_command", "observation", "lora_delta"},
-                               .wait_for_readers = 1,
-                               .match_timeout = 30s});
-    ASSERT_TRUE(live.wait_for_log("ready on domain", 60s));
-    EXPECT_EQ(replayer.run().answers_missing, 0u);
-    const auto deadline = std::chrono::steady_clock::now() + 10s;
-    while (recorder.counts()["ttvla/action"].written < count_messages(kGolden, "ttvla/action") &&
-           std::chrono::steady_clock::now() < deadline)
-      std::this_thread::sleep_for(10ms);
-  }
+  const std::string out =
+      replay_into("ttvla-inference", {"episode_command", "observation", "lora_delta"}, {"--sampling-seed", "12345"});
   const auto diffs = record::diff_recordings(kGolden, out, {.topics = {"action"}, .renumber_episodes = false});
   ASSERT_EQ(diffs.size(), 1u);
   EXPECT_EQ(diffs[0].left, diffs[0].right);

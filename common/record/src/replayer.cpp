@@ -114,6 +114,9 @@ struct Replayer::Impl {
   std::mutex mutex;
   std::condition_variable answered;
   std::set<AnswerKey> seen;
+  // options.answers_path: the answers as they arrive (under `mutex`).
+  std::unique_ptr<mcap::Writer> answers;
+  std::vector<uint16_t> answer_channels;  // by answer topic index
 
   Impl(const std::string& path, ReplayOptions o) : options(std::move(o)), reader(path) {}
 
@@ -121,6 +124,12 @@ struct Replayer::Impl {
     SampleKey key;
     if (!sample_key(answer_topics[index], sample.bytes, sample.size, key)) return;
     std::lock_guard<std::mutex> lock(mutex);
+    if (answers) {
+      const auto now_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+          std::chrono::system_clock::now().time_since_epoch()).count();
+      answers->write(answer_channels[index], static_cast<uint32_t>(sample.writer_sequence), static_cast<uint64_t>(now_ns),
+                     static_cast<uint64_t>(sample.source_timestamp_ns), sample.bytes, sample.size);
+    }
     seen.emplace(index, key.episode, key.answer_id);
     answered.notify_all();
   }
@@ -172,13 +181,19 @@ Replayer::Replayer(dds::Participant& participant, const std::string& path, Repla
   std::set<std::string> replayed;
   for (const auto& [id, name] : s.channel_topics) replayed.insert(name);
   s.pacer_topic = replayed.count(dds::topic::kObservation) ? dds::topic::kObservation : dds::topic::kSimState;
+  if (!s.options.answers_path.empty()) s.answers = std::make_unique<mcap::Writer>(s.options.answers_path);
+  uint16_t answer_schema = 0;
   for (const char* topic : kAnswerTopics) {
     if (replayed.count(topic)) continue;
     const size_t index = s.answer_topics.size();
+    const dds::TopicSpec& spec = *dds::find_contract_topic(topic);
     s.answer_topics.push_back(topic);
+    if (s.answers) {
+      answer_schema = s.answers->add_schema(spec.type_name, "omgidl", contract_idl());
+      s.answer_channels.push_back(s.answers->add_channel(answer_schema, topic, "cdr", channel_metadata(participant, spec)));
+    }
     s.answer_readers.push_back(std::make_unique<dds::RawReader>(
-        participant, *dds::find_contract_topic(topic),
-        [this, index](const dds::RawSample& sample) { impl_->on_answer(index, sample); }));
+        participant, spec, [this, index](const dds::RawSample& sample) { impl_->on_answer(index, sample); }));
   }
   // One pass: episode ranks and the answers the recording holds, with the step they belong to.
   mcap::MessageView m;
@@ -207,9 +222,15 @@ ReplayReport Replayer::run(const std::atomic<bool>* stop) {
       spdlog::warn("replay: {} has {} of {} readers after {} ms; replaying anyway", writer->spec().topic,
                    writer->matched(), s.options.wait_for_readers, s.options.match_timeout.count());
   // Lockstep waits only for answers of services that are there.
-  for (size_t i = 0; i < s.answer_readers.size(); ++i)
+  bool answering = false;
+  for (size_t i = 0; i < s.answer_readers.size(); ++i) {
+    answering |= s.answer_readers[i]->matched() > 0;
     if (!s.answer_readers[i]->matched())
       spdlog::info("replay: no live publisher of {}: not waiting for its answers", s.answer_topics[i]);
+  }
+  // A service's writer learns of our answer readers a little after they learned of it, and DDS
+  // shows that only on the writer's side; what it writes in between never reaches them.
+  if (answering) std::this_thread::sleep_for(s.options.discovery_settle);
 
   const uint64_t first_ns = s.reader.statistics().message_start_time_ns;
   const uint64_t start_ns = first_ns + static_cast<uint64_t>(s.options.start_s.value_or(0.0) * 1e9);
@@ -294,6 +315,11 @@ ReplayReport Replayer::run(const std::atomic<bool>* stop) {
   }
   if (s.options.mode == ReplayMode::kLockstep && last_pacer) wait_due(*last_pacer, true);
   for (auto& [id, writer] : s.writers) writer->wait_for_acknowledgments(s.options.match_timeout);
+  if (s.answers) {
+    std::lock_guard<std::mutex> lock(s.mutex);
+    s.answers->close();
+    s.answers.reset();  // answers arriving from now on are not written
+  }
   report.wall_s = std::chrono::duration<double>(Clock::now() - wall_start).count();
   if (replay_first_ns) report.recorded_s = double(*replay_last_ns - *replay_first_ns) * 1e-9;
   return report;

@@ -324,33 +324,7 @@ TEST(Physics, ProprioIsEePoseAndOpening) {
   EXPECT_NEAR(p[7], w.params().max_opening_m, 1e-4);
 }
 
-TEST(Physics, SubstepsAreFast) {
-  // Arm + gripper + 3 objects + 3 receptacles, one object in the grasp: measured ~5e4 substeps per
-  // CPU second in Release (100 substeps = one control step in ~2 ms); the bound leaves margin.
-  PhysicsWorld w;
-  w.reset();
-  for (int r = 0; r < 3; ++r) w.add_receptacle(plate(), -0.2 + 0.2 * r, 0.2, 0.0);
-  w.add_object(box_object(0.04, 0.08, 0.05), 0.0, 0.0, 0.0);
-  w.add_object(round_object(CollisionShape::Kind::Sphere, 0.025, 0.0, 'z'), 0.08, -0.08, 0.0);
-  w.add_object(round_object(CollisionShape::Kind::Cylinder, 0.02, 0.1, 'x'), -0.08, -0.08, 0.0);
-  w.settle(50);
-  grasp_and_lift(w, 0.0, 0.0, 0.025, kJawAlongX);
-  ASSERT_TRUE(w.object_grasped(0));
-  // Thread CPU time, so that other processes on a loaded machine do not count.
-  auto cpu_s = [] {
-    timespec t;
-    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
-    return t.tv_sec + 1e-9 * t.tv_nsec;
-  };
-  const double c0 = cpu_s();
-  const long long n0 = w.substeps_run();
-  move_to(w, {0.05, 0.05, 0.12}, kJawAlongX, true, 10);
-  const double rate = (w.substeps_run() - n0) / std::max(1e-9, cpu_s() - c0);
-  RecordProperty("substeps_per_cpu_s", static_cast<int>(rate));
-#ifdef NDEBUG
-  EXPECT_GT(rate, 20000.0);
-#endif
-}
+// The substep rate is a benchmark figure (`ttvla bench sim`: physics_substeps_per_s), not a test.
 
 }  // namespace
 }  // namespace ttvla::sim

@@ -151,6 +151,12 @@ struct ReplayOptions {
   size_t wait_for_readers = 0;
   std::chrono::milliseconds match_timeout{10000};
   std::chrono::milliseconds answer_timeout{10000};  // kLockstep: per answer
+  // kLockstep: how long the services' writers get to discover the answer readers before the
+  // first message (their side of the match is invisible from here).
+  std::chrono::milliseconds discovery_settle{500};
+  // kLockstep: also write the live answers, as they arrive, to this MCAP file (the Recorder's
+  // channel layout), e.g. to compare them with the recording's (diff_recordings).
+  std::string answers_path;
 };
 
 struct ReplayReport {
