@@ -10,7 +10,7 @@
 //                           the distributed TT-VLA loop (`ttvla eval --arms ttvla`) without and with
 //                           `ttvla record` (every topic, camera view included) around it, alternated
 //                           in one run; medians of the episodes' wall times
-//   recording_per_bare      their ratio (target >= 0.95)
+//   recording_per_bare      the median of the rounds' ratios (target >= 0.95)
 // Frames come from expert episodes of the training task (rendered, so they compress as real
 // frames do, not as noise).
 #include <sched.h>
@@ -68,7 +68,7 @@ double measure_record_fps(const std::vector<std::vector<uint8_t>>& frames, const
   sched_setaffinity(0, sizeof one, &one);
   const auto t0 = Clock::now();
   {
-    mcap::Writer writer(path, {});
+    mcap::Writer writer(path, record::RecorderOptions{}.mcap);  // the recorder's chunking and compression
     const uint16_t contract = writer.add_schema("ttvla::msg::Observation", "omgidl", record::contract_idl());
     const uint16_t image_schema = writer.add_schema(record::kImageSchemaName, "omgidl", record::foxglove_raw_image_idl());
     const uint16_t observations = writer.add_channel(contract, dds::topic::kObservation, "cdr", {});
@@ -165,18 +165,30 @@ void run_bench_record(const CellFiles& files, const std::string& json_path, int 
   j["raw_bytes_per_frame"] = 2.0 * frames.front().size();
   j["replay_fps"] = measure_replay_fps(dir + "/frames.mcap", frames.size());
 
-  // The loop without and with the recorder, alternated so that drift in the machine's load
-  // falls on both.
-  std::vector<double> bare, recording;
+  // The loop without and with the recorder in rounds of A B then B A, so that drift in the
+  // machine's load falls on both; the ratio is the median of the rounds' ratios.
+  const int rounds = 6;
+  std::vector<double> bare, recording, ratios;
   double recorded_fps = 0;
-  for (int round = 0; round < 2; ++round) {
-    bare.push_back(loop_steps_per_s(files, weights, episodes, false, dir, nullptr));
-    recording.push_back(loop_steps_per_s(files, weights, episodes, true, dir, &recorded_fps));
+  for (int round = 0; round < rounds; ++round) {
+    double b = 0, r = 0;
+    if (round % 2 == 0) {
+      b = loop_steps_per_s(files, weights, episodes, false, dir, nullptr);
+      r = loop_steps_per_s(files, weights, episodes, true, dir, &recorded_fps);
+    } else {
+      r = loop_steps_per_s(files, weights, episodes, true, dir, &recorded_fps);
+      b = loop_steps_per_s(files, weights, episodes, false, dir, nullptr);
+    }
+    bare.push_back(b);
+    recording.push_back(r);
+    ratios.push_back(r / b);
   }
-  j["loop_episodes"] = 2 * episodes;
+  j["loop_episodes"] = rounds * episodes;
+  j["loop_rounds_bare"] = bare;  // each round's median: the spread the ratio lives in
+  j["loop_rounds_recording"] = recording;
   j["loop_steps_per_s_bare"] = percentile(bare, 0.5);
   j["loop_steps_per_s_recording"] = percentile(recording, 0.5);
-  j["recording_per_bare"] = j["loop_steps_per_s_recording"].get<double>() / j["loop_steps_per_s_bare"].get<double>();
+  j["recording_per_bare"] = percentile(ratios, 0.5);
   j["recorded_fps"] = recorded_fps;
   j["replay_per_recorded"] = j["replay_fps"].get<double>() / recorded_fps;
   j["targets"] = {{"record_fps", 60.0}, {"replay_per_recorded", 1.0}, {"recording_per_bare", 0.95}};

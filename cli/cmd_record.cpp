@@ -1,12 +1,17 @@
 // `ttvla record`, `ttvla replay`, `ttvla topic list|echo|hz` and `ttvla mcap
 // info|verify|recover|diff`: what crosses the wire, recorded to MCAP, played back and inspected.
+#include <sched.h>
 #include <spawn.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <mutex>
@@ -72,6 +77,7 @@ struct RecordOptions {
   bool no_images = false;
   double duration_s = 0;
   int zstd_level = 1;
+  std::string priority = "low";
   std::vector<std::string> command;
 };
 
@@ -80,12 +86,37 @@ void run_record(const RecordOptions& o) {
   // The child (an eval run, say) must use the recorder's domain: pin one and pass it on.
   const uint32_t domain = dds::domain_id_from_env(0);
   setenv("TTVLA_DOMAIN", std::to_string(domain).c_str(), 1);
-  dds::Participant participant({.name = "ttvla-record"});
   record::RecorderOptions options;
   options.topics = split_list(o.topics);
   options.images = !o.no_images;
   options.mcap.zstd_level = o.zstd_level;
-  record::Recorder recorder(participant, o.out, options);
+  // Recording yields to the control loop: the participant and the recorder are made on a thread
+  // of lower priority, so every thread they start (DDS receive and event threads, the writer)
+  // inherits it; this thread, and the child it starts, keep the caller's. Low (nice 10) still
+  // reads promptly; idle (SCHED_IDLE) runs only on CPU time nothing else wants, and can miss a
+  // writer's last samples when it exits before they were read.
+  std::unique_ptr<dds::Participant> participant_holder;
+  std::unique_ptr<record::Recorder> recorder_holder;
+  std::exception_ptr failure;
+  std::thread([&] {
+    try {
+      int lowered = 0;
+      if (o.priority == "idle") {
+        const sched_param param{};
+        lowered = sched_setscheduler(0, SCHED_IDLE, &param);  // Linux: this thread only
+      } else if (o.priority == "low") {
+        lowered = setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 10);
+      }
+      if (lowered != 0) std::fprintf(stderr, "record: cannot lower the recorder's priority: %s\n", std::strerror(errno));
+      participant_holder = std::make_unique<dds::Participant>(dds::ParticipantOptions{.name = "ttvla-record"});
+      recorder_holder = std::make_unique<record::Recorder>(*participant_holder, o.out, options);
+    } catch (...) {
+      failure = std::current_exception();
+    }
+  }).join();
+  if (failure) std::rethrow_exception(failure);
+  dds::Participant& participant = *participant_holder;
+  record::Recorder& recorder = *recorder_holder;
   std::fprintf(stderr, "record: recording domain %u, partition '%s' to %s%s\n", domain, participant.partition().c_str(),
                o.out.c_str(), o.command.empty() ? " (Ctrl-C stops)" : "");
   int code = 0;
@@ -268,6 +299,10 @@ void add_record_commands(CLI::App& app) {
   record->add_flag("--no-images", record_options.no_images, "leave out the foxglove::RawImage camera channel");
   record->add_option("--duration", record_options.duration_s, "stop after this many seconds (no COMMAND)");
   record->add_option("--zstd-level", record_options.zstd_level, "chunk compression level")->capture_default_str()->check(CLI::Range(1, 19));
+  record->add_option("--priority", record_options.priority,
+                     "the recorder's CPU priority: low (nice 10), idle (only CPU time nothing else wants; can miss "
+                     "the last samples of a writer that exits at once), normal; the command keeps yours")
+      ->capture_default_str()->check(CLI::IsMember({"idle", "low", "normal"}));
   record->add_option("command", record_options.command, "command to record (after --), e.g. -- ttvla eval ...");
   record->callback([] { run_record(record_options); });
 

@@ -27,6 +27,13 @@ trap 'rm -rf "$work"' EXIT
 eval_args=(eval --policy vla --arms ttvla --suite training --trials 2 --horizon 16 --seed 0 --out "$work/eval")
 "$B/ttvla" record --out "$work/loop.mcap" --no-images --zstd-level 19 -- "$B/ttvla" "${eval_args[@]}"
 "$B/ttvla" mcap verify "$work/loop.mcap"
+# Complete: every observation has its sim state and progress (a sample the recorder missed when
+# a service exited is a reason to record again, not a golden).
+"$B/ttvla" mcap cat "$work/loop.mcap" --topics observation,sim_state,progress | python3 -c '
+import collections, json, sys
+n = collections.Counter(json.loads(line)["topic"] for line in sys.stdin)
+if len(set(n.values())) != 1:
+    sys.exit("regen-goldens: incomplete recording %s: run again" % dict(n))'
 
 changed=0
 if [ -f "$G/loop.mcap" ]; then

@@ -107,8 +107,7 @@ struct Writer::State {
     const std::string compression = options.compress ? "zstd" : "";
     if (options.compress) {
       compressed.resize(ZSTD_compressBound(chunk.size()));
-      const size_t n = ZSTD_compressCCtx(cctx.get(), compressed.data(), compressed.size(), chunk.data(), chunk.size(),
-                                         options.zstd_level);
+      const size_t n = ZSTD_compress2(cctx.get(), compressed.data(), compressed.size(), chunk.data(), chunk.size());
       if (ZSTD_isError(n)) throw McapError(where() + "zstd compression of a chunk failed: " + ZSTD_getErrorName(n));
       records = compressed.data();
       records_size = n;
@@ -171,6 +170,14 @@ Writer::Writer(const std::string& path, WriterOptions options) : state_(std::mak
   if (s.options.compress) {
     s.cctx.reset(ZSTD_createCCtx());
     if (!s.cctx) throw McapError(s.where() + "cannot create a zstd context");
+    ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_compressionLevel, s.options.zstd_level);
+    // A window over the whole chunk: camera frames repeat much of the frame before them, and a
+    // frame's camera view repeats its observation's pixels, both further back than the level's
+    // own window; long-distance matching finds them, which is faster than encoding them again.
+    int window_log = 10;
+    while (window_log < 27 && (size_t{1} << window_log) < s.options.chunk_size_bytes) ++window_log;
+    ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_windowLog, window_log);
+    ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_enableLongDistanceMatching, s.options.long_distance_matching ? 1 : 0);
   }
   s.fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (s.fd < 0) throw McapError(s.where() + "cannot create: " + std::strerror(errno));

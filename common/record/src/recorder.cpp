@@ -3,6 +3,13 @@
 // writer thread turns the queue into MCAP messages.
 #include "ttvla/record/record.h"
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
 #include <spdlog/spdlog.h>
 
 #include <atomic>
@@ -76,6 +83,10 @@ struct Recorder::Impl {
   }
 
   void write_loop() {
+    // Compression and disk writes give way to the control loop: this thread runs at a lower
+    // priority and uses what the services leave, its queue absorbing the bursts.
+    if (options.writer_nice > getpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid))) && setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), options.writer_nice) != 0)
+      spdlog::warn("record: cannot lower the writer thread's priority: {}", std::strerror(errno));
     std::unique_lock<std::mutex> lock(mutex);
     while (true) {
       wake.wait(lock, [&] { return stopping || !queue.empty() || flush_requests > flushes_done; });

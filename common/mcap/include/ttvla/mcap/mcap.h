@@ -124,6 +124,9 @@ struct WriterOptions {
   size_t chunk_size_bytes = 4 << 20;  // a chunk is closed when its uncompressed records reach this
   bool compress = true;               // zstd chunks; false writes compression ""
   int zstd_level = 1;
+  // zstd long-distance matching over a window of the chunk size: repeated content far back in a
+  // chunk (consecutive camera frames) costs little. Readers need no option for it.
+  bool long_distance_matching = true;
   bool sync_on_flush = false;  // flush() also fdatasync()s: survives power loss, not just a crash
 };
 

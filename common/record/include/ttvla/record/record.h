@@ -96,10 +96,12 @@ std::vector<TopicDiff> diff_recordings(const std::string& a, const std::string& 
 struct RecorderOptions {
   std::vector<std::string> topics;  // empty: every contract topic
   bool images = true;               // also write camera frames as foxglove::RawImage
-  mcap::WriterOptions mcap;
+  mcap::WriterOptions mcap = {.chunk_size_bytes = size_t{8} << 20};  // a few steps of camera frames
   // Samples wait in memory for the writer thread; past this the recorder drops (and counts)
   // samples instead of slowing the DDS threads that deliver them.
   size_t queue_limit_bytes = size_t{512} << 20;
+  // The writer thread's nice value (0: the process's): compression yields to the control loop.
+  int writer_nice = 10;
 };
 
 struct TopicCounts {
