@@ -361,9 +361,6 @@ const std::vector<ChunkIndex>& Reader::chunk_indexes() const { return state_->ch
 
 bool Reader::next(MessageView& out) {
   State& s = *state_;
-  auto to_view = [&](const MessageRecord& m) {
-    out = {m.channel_id, m.sequence, m.log_time_ns, m.publish_time_ns, m.data, m.size};
-  };
   for (;;) {
     if (s.in_chunk) {
       InnerRecord r;
@@ -373,7 +370,7 @@ bool Reader::next(MessageView& out) {
         if (got) {
           Decoder d(r.content, r.content_size, s.in_chunk->place(r));
           if (r.opcode == kMessage) {
-            to_view(decode_message(d));
+            out = decode_message(d);
             return true;
           }
           // Other writers may put schemas and channels inside chunks.
@@ -419,7 +416,7 @@ bool Reader::next(MessageView& out) {
       case kMessage: {
         s.read_record_content(head, s.record);
         Decoder d(s.record.data(), s.record.size(), place);
-        to_view(decode_message(d));
+        out = decode_message(d);
         return true;
       }
       case kSchema: {

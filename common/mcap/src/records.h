@@ -185,14 +185,8 @@ struct SummaryOffset {
   uint64_t group_length = 0;
 };
 
-struct MessageRecord {
-  uint16_t channel_id;
-  uint32_t sequence;
-  uint64_t log_time_ns;
-  uint64_t publish_time_ns;
-  const uint8_t* data;
-  size_t size;
-};
+// A Message record's fields, as the reader hands them out.
+using MessageRecord = MessageView;
 
 void decode_header(Decoder& d, std::string& profile, std::string& library);
 Footer decode_footer(Decoder& d);
