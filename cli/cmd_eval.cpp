@@ -39,6 +39,7 @@ struct EvalOptions {
   int horizon_steps = 160;
   double episode_timeout_s = 300;
   int domain = -1;
+  std::string services = "local";  // external: the services run elsewhere (other hosts, containers)
   // --policy vla
   std::string weights = policy::default_model_path();
   float temperature = 1.0f;
@@ -104,6 +105,9 @@ void run_eval(const EvalOptions& o) {
     if (arm == "ttvla" && o.policy != "vla")
       throw std::invalid_argument("--arms ttvla needs --policy vla (the expert does not adapt)");
   }
+  const bool external = o.services == "external";
+  if (external && arms.size() != 1)
+    throw std::invalid_argument("--services external runs one arm (the services on the graph decide which): got --arms " + o.arms);
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
   std::filesystem::create_directories(o.out + "/logs");
@@ -120,19 +124,23 @@ void run_eval(const EvalOptions& o) {
   setenv("TTVLA_DOMAIN", std::to_string(domain).c_str(), 1);
   const std::string bin = executable_dir();
   std::vector<std::unique_ptr<ChildProcess>> services;
-  services.push_back(std::make_unique<ChildProcess>(
-      bin + "/ttvla-sim", std::vector<std::string>{"--catalog", o.files.catalog, "--tasks", o.files.tasks},
-      o.out + "/logs/ttvla-sim.log"));
-  if (o.policy == "expert") {
-    services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-expert",
-                                                      std::vector<std::string>{"--catalog", o.files.catalog},
-                                                      o.out + "/logs/ttvla-expert.log"));
-  } else {
-    std::vector<std::string> args = {"--weights", o.weights, "--temperature", std::to_string(o.temperature)};
-    if (o.greedy) args.push_back("--greedy");
-    args.insert(args.end(), {"--update-interval", std::to_string(o.update_interval)});
-    services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-inference", args,
-                                                      o.out + "/logs/ttvla-inference.log"));
+  // --services external starts nothing: the sim and the policy (and for --arms ttvla the reward
+  // and the learner) join the domain from wherever they run.
+  if (!external) {
+    services.push_back(std::make_unique<ChildProcess>(
+        bin + "/ttvla-sim", std::vector<std::string>{"--catalog", o.files.catalog, "--tasks", o.files.tasks},
+        o.out + "/logs/ttvla-sim.log"));
+    if (o.policy == "expert") {
+      services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-expert",
+                                                        std::vector<std::string>{"--catalog", o.files.catalog},
+                                                        o.out + "/logs/ttvla-expert.log"));
+    } else {
+      std::vector<std::string> args = {"--weights", o.weights, "--temperature", std::to_string(o.temperature)};
+      if (o.greedy) args.push_back("--greedy");
+      args.insert(args.end(), {"--update-interval", std::to_string(o.update_interval)});
+      services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-inference", args,
+                                                        o.out + "/logs/ttvla-inference.log"));
+    }
   }
 
   dds::Participant participant({.name = "ttvla-eval", .domain_id = static_cast<uint32_t>(domain)});
@@ -151,10 +159,14 @@ void run_eval(const EvalOptions& o) {
   // reward service publishes progress.
   auto wait_for_arm_services = [&](std::vector<std::unique_ptr<ChildProcess>>& group) {
     arm_services_now = &group;
-    const int wait_s = o.estimator == "external" ? 120 : 30;
+    const int wait_s = o.estimator == "external" || external ? 120 : 30;
     const auto deadline = Clock::now() + std::chrono::seconds(wait_s);
-    while (!(commands.matched() >= 3 && progress.matched() >= 1 && group.back()->log_contains("ready on domain"))) {
+    // External services: the learner's readiness is not visible from here; the warm-up episode
+    // below absorbs a learner that is still matching.
+    auto ready = [&] { return external || group.back()->log_contains("ready on domain"); };
+    while (!(commands.matched() >= 3 && progress.matched() >= 1 && ready())) {
       check_services();
+      if (shutdown_requested()) throw std::runtime_error("interrupted while waiting for the learner and the reward service");
       if (Clock::now() > deadline)
         throw std::runtime_error("the learner and a progress publisher did not join domain " + std::to_string(domain) +
                                  " within " + std::to_string(wait_s) + " s" +
@@ -162,10 +174,17 @@ void run_eval(const EvalOptions& o) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
   };
-  const auto discovery_deadline = Clock::now() + std::chrono::seconds(30);
-  while (!(commands.matched() >= 1 && statuses.matched() >= 1)) {
+  // The sim (a reader of commands, a writer of statuses); external: also the inference service,
+  // which reads commands too.
+  const size_t command_readers = external && o.policy == "vla" ? 2 : 1;
+  const int join_s = external ? 120 : 30;
+  const auto discovery_deadline = Clock::now() + std::chrono::seconds(join_s);
+  while (!(commands.matched() >= command_readers && statuses.matched() >= 1)) {
     check_services();
-    if (Clock::now() > discovery_deadline) throw std::runtime_error("the sim did not join domain " + std::to_string(domain) + " within 30 s");
+    if (shutdown_requested()) throw std::runtime_error("interrupted while waiting for the services to join");
+    if (Clock::now() > discovery_deadline)
+      throw std::runtime_error("the sim" + std::string(command_readers > 1 ? " and the inference service" : "") +
+                               " did not join domain " + std::to_string(domain) + " within " + std::to_string(join_s) + " s");
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
 
@@ -243,13 +262,14 @@ void run_eval(const EvalOptions& o) {
     // learner is on the graph, the inference service never waits for or receives adapters.
     std::vector<std::unique_ptr<ChildProcess>> arm_services;
     if (arm == "ttvla") {
-      if (o.estimator != "external")  // external: the user's own publisher of ttvla/progress joins
+      if (!external && o.estimator != "external")  // external: the user's own publisher of ttvla/progress joins
         arm_services.push_back(std::make_unique<ChildProcess>(
             bin + "/ttvla-reward", std::vector<std::string>{"--estimator", o.estimator}, o.out + "/logs/ttvla-reward.log"));
-      arm_services.push_back(std::make_unique<ChildProcess>(
-          bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
-                                                           std::to_string(o.update_interval), "--lr", std::to_string(o.lr)},
-          o.out + "/logs/ttvla-learner.log"));
+      if (!external)
+        arm_services.push_back(std::make_unique<ChildProcess>(
+            bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
+                                                             std::to_string(o.update_interval), "--lr", std::to_string(o.lr)},
+            o.out + "/logs/ttvla-learner.log"));
       wait_for_arm_services(arm_services);
       // A warm-up episode, not recorded: a writer may match a reader a little after the reader
       // matched it, and a sample written in between never arrives; the first recorded episode
@@ -300,6 +320,10 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--episode-timeout", o.episode_timeout_s, "seconds before an episode is given up")->capture_default_str();
   cmd->add_flag("--resume", o.resume, "continue the run in --out: skip the episodes already in episodes.jsonl");
   cmd->add_option("--domain", o.domain, "DDS domain id (default: $TTVLA_DOMAIN, else one per run)");
+  cmd->add_option("--services", o.services,
+                  "local: start the services as child processes; external: they run elsewhere (other hosts, "
+                  "containers) and join the domain; one arm, the one they make up")
+      ->check(CLI::IsMember({"local", "external"}))->capture_default_str();
 }
 
 }  // namespace

@@ -12,6 +12,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -27,8 +28,16 @@ class Service {
  public:
   // Runs build/bin/<name> with `args`; stdout and stderr go to `log_path` if not empty.
   explicit Service(const std::string& name, std::vector<std::string> args = {}, std::string log_path = "")
+      : Service(std::string(TTVLA_BINARY_DIR) + "/bin/" + name, std::move(args), std::move(log_path), 0) {}
+
+  // Any program (an absolute path), e.g. /usr/sbin/ip netns exec HOST build/bin/ttvla-sim.
+  static std::unique_ptr<Service> program(const std::string& path, std::vector<std::string> args, std::string log_path) {
+    return std::unique_ptr<Service>(new Service(path, std::move(args), std::move(log_path), 0));
+  }
+
+ private:
+  Service(const std::string& path, std::vector<std::string> args, std::string log_path, int)
       : log_path_(std::move(log_path)) {
-    const std::string path = std::string(TTVLA_BINARY_DIR) + "/bin/" + name;
     std::vector<char*> argv{const_cast<char*>(path.c_str())};
     for (auto& a : args_ = std::move(args)) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -41,6 +50,8 @@ class Service {
     EXPECT_EQ(posix_spawn(&pid_, path.c_str(), &actions, nullptr, argv.data(), environ), 0) << path;
     posix_spawn_file_actions_destroy(&actions);
   }
+
+ public:
   ~Service() {
     if (pid_ <= 0) return;
     kill(pid_, SIGTERM);
@@ -54,6 +65,21 @@ class Service {
   }
   Service(const Service&) = delete;
   Service& operator=(const Service&) = delete;
+
+  // Waits for the process to exit by itself; its exit code, or -1 on timeout (it is then left
+  // to the destructor).
+  int wait_exit(std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    int status = 0;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (waitpid(pid_, &status, WNOHANG) == pid_) {
+        pid_ = -1;
+        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    return -1;
+  }
 
   std::string log() const {
     std::ifstream in(log_path_);

@@ -88,6 +88,9 @@ Participant::Impl::~Impl() {
 
 Participant::Participant(ParticipantOptions options) : impl_(std::make_shared<Impl>()) {
   load_profiles(options.profiles_file);
+  // Deployment picks the transport for every service at once (e.g. UDP only across hosts).
+  if (options.profile == profile::kParticipant)
+    if (auto chosen = env_or_empty("TTVLA_PARTICIPANT_PROFILE"); !chosen.empty()) options.profile = chosen;
   auto* factory = DomainParticipantFactory::get_instance();
   eprosima::fastdds::dds::DomainParticipantQos qos;
   if (factory->get_participant_qos_from_profile(options.profile, qos) != ReturnCode_t::RETCODE_OK)

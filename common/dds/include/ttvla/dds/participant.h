@@ -11,6 +11,8 @@
 //                  TTVLA_SOURCE_DEPLOY_DIR/ttvla_profiles.xml (the source tree)
 //   domain id:     options.domain_id, $TTVLA_DOMAIN, 0
 //   partition:     options.partition, $TTVLA_PARTITION, none (the default partition)
+//   profile:       options.profile; the default one can be replaced by $TTVLA_PARTICIPANT_PROFILE
+//                  (ttvla_participant_udp: UDP only, for services on different hosts)
 #pragma once
 
 #include <ttvla/dds/topics.h>
