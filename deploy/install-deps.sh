@@ -14,6 +14,8 @@ PACKAGES=(
   libyaml-cpp-dev libspdlog-dev nlohmann-json3-dev libcli11-dev libzstd-dev zstd zlib1g-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
+  # deployment: the compose file is validated in the tests (docker itself is not needed)
+  docker-compose
 )
 
 # The MCAP cross-check (tests/mcap_reader) runs the reference TypeScript reader on Node.js; a

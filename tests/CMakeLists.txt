@@ -31,3 +31,8 @@ if(TARGET ttvla_dds)
   ttvla_add_test_folder(integration integration ttvla_record ttvla_dds ttvla_sim ttvla_policy nlohmann_json::nlohmann_json)
   ttvla_add_test_folder(system system ttvla_bridge ttvla_dds ttvla_sim ttvla_policy nlohmann_json::nlohmann_json)
 endif()
+
+# The deployment files, checked without docker (docker does not run on the CI machines).
+add_test(NAME Deploy.ComposeFileValidatesAndRunsBuiltPrograms
+         COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/check_compose.py ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
+set_tests_properties(Deploy.ComposeFileValidatesAndRunsBuiltPrograms PROPERTIES LABELS integration)

@@ -1,0 +1,59 @@
+# The TT-VLA loop as containers, one service each (docs/DEPLOY.md). On one host:
+#   docker-compose up -d discovery sim inference reward learner
+#   docker-compose run --rm eval          # baseline or TT-VLA episodes, results in ./out
+# Across hosts: run the same file on each host with only that host's services, and point
+# ROS_DISCOVERY_SERVER at the discovery server's address (TTVLA_DISCOVERY_SERVER below).
+#
+# Host networking and host IPC: DDS discovery and UDP need the host's interfaces, and services
+# on one host exchange frames through shared memory (/dev/shm), which must be the host's.
+version: "3.8"
+
+x-service: &service
+  image: ttvla:latest
+  build:
+    context: .
+    dockerfile: deploy/Dockerfile
+  network_mode: host
+  ipc: host
+  restart: unless-stopped
+  environment:
+    TTVLA_DOMAIN: "${TTVLA_DOMAIN:-7}"
+    # ttvla_participant (SHM + UDP) on one host; ttvla_participant_udp across hosts.
+    TTVLA_PARTICIPANT_PROFILE: "${TTVLA_PARTICIPANT_PROFILE:-ttvla_participant}"
+    ROS_DISCOVERY_SERVER: "${TTVLA_DISCOVERY_SERVER:-127.0.0.1:11811}"
+    TTVLA_LOG_LEVEL: "${TTVLA_LOG_LEVEL:-info}"
+  volumes:
+    # Other weights than the shipped ones: TTVLA_WEIGHTS_DIR with compact_vla.safetensors.
+    - "${TTVLA_WEIGHTS_DIR:-./models}:/opt/ttvla/models:ro"
+
+services:
+  discovery:
+    <<: *service
+    command: ["fast-discovery-server", "-i", "0", "-l", "${TTVLA_DISCOVERY_LISTEN:-0.0.0.0}", "-p", "11811"]
+
+  sim:
+    <<: *service
+    command: ["ttvla-sim"]
+
+  inference:
+    <<: *service
+    command: ["ttvla-inference", "--temperature", "1.0"]
+
+  reward:
+    <<: *service
+    command: ["ttvla-reward", "--estimator", "oracle"]
+
+  learner:
+    <<: *service
+    command: ["ttvla-learner"]
+
+  eval:
+    <<: *service
+    profiles: ["eval"]
+    restart: "no"
+    command: ["ttvla", "eval", "--services", "external", "--policy", "vla", "--arms", "ttvla",
+              "--suite", "${TTVLA_SUITE:-unseen}", "--trials", "${TTVLA_TRIALS:-40}", "--resume",
+              "--out", "/data/eval"]
+    volumes:
+      - "${TTVLA_WEIGHTS_DIR:-./models}:/opt/ttvla/models:ro"
+      - "${TTVLA_RESULTS_DIR:-./out}:/data"
