@@ -6,6 +6,8 @@
 //                                 (`ttvla eval --arms ttvla`), from each episode's wall time
 //   estimator_calls_per_episode   frames scored per episode (TT-VLA's reference code re-scores
 //                                 the prefix: ~1,680 for 160 steps)
+//   loop_steps_per_s_secure       with --secure: the distributed loop with DDS Security
+//                                 (deploy/security/make-security.sh); secure_per_plain its ratio
 // Both loops run the same episodes (task training, seeds 0.., horizon 160) with the shipped weights.
 #include <nlohmann/json.hpp>
 
@@ -33,7 +35,8 @@ double ms_between(Clock::time_point a, Clock::time_point b) {
 
 }  // namespace
 
-void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights) {
+void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights,
+                    bool secure) {
   const sim::Catalog catalog = sim::load_catalog(files.catalog);
   const sim::TaskSuite suite = sim::TaskSuite::load(files.tasks);
   const policy::CompactVla base = policy::CompactVla::load(weights);
@@ -90,27 +93,41 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
   j["estimator_calls_per_episode"] = calls;
   j["loop_steps_per_s_inprocess"] = horizon / percentile(episode_s, 0.5);
 
-  // Distributed: the same episodes through `ttvla eval` (sim, inference, reward, learner).
+  // Distributed: the same episodes through `ttvla eval` (sim, inference, reward, learner); with
+  // `secure`, once more with DDS Security (authentication, access control, encryption).
   const std::string out = (std::filesystem::temp_directory_path() / ("ttvla-bench-loop-" + std::to_string(getpid()))).string();
-  std::filesystem::remove_all(out);
-  {
-    ChildProcess eval(executable_dir() + "/ttvla",
-                      {"eval", "--policy", "vla", "--weights", weights, "--arms", "ttvla", "--estimator", "oracle",
-                       "--suite", "training", "--trials", std::to_string(episodes), "--seed", "0", "--out", out},
-                      out + ".log");
-    while (eval.running()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    if (eval.exit_description() != "exited with status 0")
-      throw std::runtime_error("the distributed loop failed: " + eval.exit_description() + " (log: " + out + ".log)");
-  }
-  std::vector<double> wall_s;
-  std::ifstream records(out + "/episodes.jsonl");
-  for (std::string line; std::getline(records, line);) wall_s.push_back(nlohmann::json::parse(line)["wall_s"].get<double>());
-  if (wall_s.empty()) throw std::runtime_error("the distributed loop wrote no episodes (" + out + ")");
-  j["loop_steps_per_s_distributed"] = horizon / percentile(wall_s, 0.5);
+  auto distributed_steps_per_s = [&](const std::string& security_dir) {
+    std::filesystem::remove_all(out);
+    if (!security_dir.empty()) setenv("TTVLA_SECURITY_DIR", security_dir.c_str(), 1);
+    {
+      ChildProcess eval(executable_dir() + "/ttvla",
+                        {"eval", "--policy", "vla", "--weights", weights, "--arms", "ttvla", "--estimator", "oracle",
+                         "--suite", "training", "--trials", std::to_string(episodes), "--seed", "0", "--out", out},
+                        out + ".log");
+      while (eval.running()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      unsetenv("TTVLA_SECURITY_DIR");
+      if (eval.exit_description() != "exited with status 0")
+        throw std::runtime_error("the distributed loop failed: " + eval.exit_description() + " (log: " + out + ".log)");
+    }
+    std::vector<double> wall_s;
+    std::ifstream records(out + "/episodes.jsonl");
+    for (std::string line; std::getline(records, line);) wall_s.push_back(nlohmann::json::parse(line)["wall_s"].get<double>());
+    if (wall_s.empty()) throw std::runtime_error("the distributed loop wrote no episodes (" + out + ")");
+    std::filesystem::remove_all(out);
+    return horizon / percentile(wall_s, 0.5);
+  };
+  j["loop_steps_per_s_distributed"] = distributed_steps_per_s("");
   j["distributed_per_inprocess"] = j["loop_steps_per_s_distributed"].get<double>() / j["loop_steps_per_s_inprocess"].get<double>();
+  if (secure) {
+    const std::string security_dir = out + "-security";
+    const std::string make = std::string(TTVLA_SOURCE_DIR) + "/deploy/security/make-security.sh " + security_dir + " >/dev/null";
+    if (std::system(make.c_str()) != 0) throw std::runtime_error("could not make the security files: " + make);
+    j["loop_steps_per_s_secure"] = distributed_steps_per_s(security_dir);
+    j["secure_per_plain"] = j["loop_steps_per_s_secure"].get<double>() / j["loop_steps_per_s_distributed"].get<double>();
+    std::filesystem::remove_all(security_dir);
+  }
   j["targets"] = {{"learner_update_ms_p50", 10.0}, {"reward_ms_p50", 10.0}, {"loop_steps_per_s_distributed", 50.0},
                   {"distributed_per_inprocess", 0.8}, {"estimator_calls_per_episode", horizon}};
-  std::filesystem::remove_all(out);
   std::printf("%s\n", j.dump(2).c_str());
   if (!json_path.empty()) std::ofstream(json_path) << j.dump(2) << "\n";
 }

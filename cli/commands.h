@@ -34,7 +34,8 @@ void add_verify_reference_command(CLI::App& app);
 void add_record_commands(CLI::App& app);
 void add_train_command(CLI::App& app, int argc, char** argv);
 void run_bench_policy(const std::string& json_path, int iterations);
-void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights);
+void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights,
+                    bool secure);
 void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights);
 
 // The q-quantile (0..1) of `v` with linear interpolation; 0 for an empty vector.

@@ -1,0 +1,123 @@
+// DDS Security end to end (deploy/security/make-security.sh, TTVLA_SECURITY_DIR): a TT-VLA
+// episode runs with authentication, access control and encryption; a participant whose
+// certificate another CA signed, or that has none, never meets the services; a participant with
+// a valid certificate but without the permission cannot publish adapters or actions, and
+// permissions signed by another CA are refused.
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "ttvla/dds/endpoint.h"
+#include "../support/service.h"
+
+using namespace ttvla;
+using namespace std::chrono_literals;
+
+namespace {
+
+const std::string kMake = std::string(TTVLA_SOURCE_DIR) + "/deploy/security/make-security.sh";
+
+class Security : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = std::filesystem::temp_directory_path() / ("ttvla_security_" + std::to_string(getpid()));
+    std::filesystem::remove_all(root_);
+    for (const char* name : {"good", "rogue"})
+      ASSERT_EQ(std::system((kMake + " " + (root_ / name).string() + " >/dev/null 2>&1").c_str()), 0) << name;
+  }
+  static void TearDownTestSuite() { std::filesystem::remove_all(root_); }
+  void SetUp() override { ttvla::testing::isolate_dds("security"); }
+  void TearDown() override {
+    unsetenv("TTVLA_SECURITY_DIR");
+    unsetenv("TTVLA_SECURITY_IDENTITY");
+  }
+  static void use(const std::string& which, const std::string& identity = "") {
+    setenv("TTVLA_SECURITY_DIR", (root_ / which).c_str(), 1);
+    if (identity.empty())
+      unsetenv("TTVLA_SECURITY_IDENTITY");
+    else
+      setenv("TTVLA_SECURITY_IDENTITY", identity.c_str(), 1);
+  }
+  static std::filesystem::path root_;
+};
+std::filesystem::path Security::root_;
+
+TEST_F(Security, TtvlaEpisodeRunsAuthenticatedAndEncrypted) {
+  use("good");  // every service takes its own identity from its participant name
+  const std::string out = (root_ / "eval").string();
+  std::filesystem::remove_all(out);
+  ttvla::testing::Service eval("ttvla", {"eval", "--policy", "vla", "--arms", "ttvla", "--suite", "training", "--trials",
+                                         "1", "--horizon", "16", "--out", out},
+                               (root_ / "eval.log").string());
+  ASSERT_EQ(eval.wait_exit(180s), 0) << eval.log();
+  std::ifstream records(out + "/episodes.jsonl");
+  std::string line;
+  ASSERT_TRUE(std::getline(records, line)) << eval.log();
+  const nlohmann::json episode = nlohmann::json::parse(line);
+  EXPECT_TRUE(episode["finished"].get<bool>()) << line;
+  EXPECT_EQ(episode["progress"].size(), 17u) << line;
+  std::ifstream inference_log(out + "/logs/ttvla-inference.log");
+  const std::string inference(std::istreambuf_iterator<char>(inference_log), {});
+  EXPECT_NE(inference.find("adapters applied"), std::string::npos) << inference;
+  EXPECT_EQ(inference.find("adapters applied 0"), std::string::npos) << "the learner's adapters crossed: " << inference;
+}
+
+// A secure sim, and would-be controllers: another CA's certificate, none at all, and (the
+// control) a valid one.
+TEST_F(Security, ParticipantsWithoutAValidCertificateNeverMeetTheServices) {
+  use("good");
+  ttvla::testing::Service sim("ttvla-sim", {}, (root_ / "sim.log").string());
+  ASSERT_TRUE(sim.wait_for_log("ready", 30s)) << sim.log();
+
+  auto meets_sim = [](std::chrono::milliseconds wait) {
+    dds::Participant p({.name = "ttvla-eval"});
+    dds::Writer<msg::EpisodeCommand> commands(p);
+    dds::Reader<msg::EpisodeStatus> statuses(p);
+    return commands.wait_for_matched(1, wait) || statuses.wait_for_matched(1, std::chrono::milliseconds(1));
+  };
+  use("rogue", "eval");  // a certificate for "ttvla-eval", but from another CA
+  EXPECT_FALSE(meets_sim(5s)) << "a participant certified by another CA met the sim";
+  unsetenv("TTVLA_SECURITY_DIR");
+  EXPECT_FALSE(meets_sim(3s)) << "a participant without security met the sim";
+  use("good", "eval");
+  EXPECT_TRUE(meets_sim(15s)) << "the evaluator's own identity must meet the sim: " << sim.log();
+}
+
+TEST_F(Security, ValidCertificateWithoutPermissionCannotPublishAdaptersOrActions) {
+  use("good", "reward");  // may publish progress only
+  dds::Participant reward({.name = "ttvla-reward"});
+  EXPECT_NO_THROW(dds::Writer<msg::Progress>{reward});
+  EXPECT_THROW(dds::Writer<msg::LoraDelta>{reward}, dds::DdsError) << "the reward identity published adapters";
+  EXPECT_THROW(dds::Writer<msg::Action>{reward}, dds::DdsError) << "the reward identity published actions";
+  EXPECT_THROW(dds::Writer<msg::Observation>{reward}, dds::DdsError) << "the reward identity published observations";
+}
+
+TEST_F(Security, PermissionsSignedByAnotherCaAreRefused) {
+  // The rogue CA signs a permissions file that grants the reward identity the adapters topic.
+  const auto good = root_ / "good", forged = root_ / "forged";
+  std::filesystem::remove_all(forged);
+  std::filesystem::copy(good, forged);
+  std::string xml;
+  {
+    std::ifstream in(good / "learner.permissions.xml");
+    xml.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  for (const auto& [from, to] : {std::pair<std::string, std::string>{"ttvla-learner", "ttvla-reward"}}) {
+    for (size_t at = xml.find(from); at != std::string::npos; at = xml.find(from, at + to.size())) xml.replace(at, from.size(), to);
+  }
+  std::ofstream(forged / "reward.permissions.xml") << xml;
+  const std::string rogue = (root_ / "rogue").string();
+  ASSERT_EQ(std::system(("openssl smime -sign -in " + (forged / "reward.permissions.xml").string() + " -text -out " +
+                         (forged / "reward.permissions.p7s").string() + " -signer " + rogue + "/ca.pem -inkey " + rogue +
+                         "/ca.key.pem").c_str()),
+            0);
+  use("forged", "reward");
+  EXPECT_THROW(dds::Participant({.name = "ttvla-reward"}), dds::DdsError);
+}
+
+}  // namespace
