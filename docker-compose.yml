@@ -22,9 +22,13 @@ x-service: &service
     TTVLA_PARTICIPANT_PROFILE: "${TTVLA_PARTICIPANT_PROFILE:-ttvla_participant}"
     ROS_DISCOVERY_SERVER: "${TTVLA_DISCOVERY_SERVER:-127.0.0.1:11811}"
     TTVLA_LOG_LEVEL: "${TTVLA_LOG_LEVEL:-info}"
+    # DDS Security: "/opt/ttvla/security" with the files of deploy/security/make-security.sh in
+    # TTVLA_SECURITY_FILES (each service takes its own identity); empty: no security.
+    TTVLA_SECURITY_DIR: "${TTVLA_SECURITY_DIR:-}"
   volumes:
     # Other weights than the shipped ones: TTVLA_WEIGHTS_DIR with compact_vla.safetensors.
     - "${TTVLA_WEIGHTS_DIR:-./models}:/opt/ttvla/models:ro"
+    - "${TTVLA_SECURITY_FILES:-./deploy/security}:/opt/ttvla/security:ro"
 
 services:
   discovery:
@@ -56,4 +60,5 @@ services:
               "--out", "/data/eval"]
     volumes:
       - "${TTVLA_WEIGHTS_DIR:-./models}:/opt/ttvla/models:ro"
+      - "${TTVLA_SECURITY_FILES:-./deploy/security}:/opt/ttvla/security:ro"
       - "${TTVLA_RESULTS_DIR:-./out}:/data"
