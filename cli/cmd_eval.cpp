@@ -49,6 +49,8 @@ struct EvalOptions {
   int update_interval = 8;
   float lr = 1e-4f;
   bool resume = false;
+  int restarts = 3;  // per local service
+  int retries = 2;   // per episode disrupted by a service that died
 };
 
 nlohmann::json report_header(const EvalOptions& o) {
@@ -148,13 +150,33 @@ void run_eval(const EvalOptions& o) {
   dds::Reader<msg::EpisodeStatus> statuses(participant);
   dds::Reader<msg::Progress> progress(participant);  // shows that a reward service is on the graph
   std::vector<std::unique_ptr<ChildProcess>>* arm_services_now = nullptr;
-  auto check_services = [&] {
+  // A service that dies is restarted (up to --restarts times each) and the episode it disrupted
+  // is run again; returns the names of the services restarted now. Before the first episode
+  // (services that cannot start at all) a death is an error.
+  bool episodes_started = false;
+  auto restart_dead_services = [&] {
+    std::vector<ChildProcess*> dead;
     for (auto* group : {&services, arm_services_now})
       if (group)
         for (auto& s : *group)
-          if (!s->running())
-            throw std::runtime_error(s->name() + " " + s->exit_description() + " (log: " + s->log_path() + ")");
+          if (!s->running()) {
+            const std::string what = s->name() + " " + s->exit_description() + " (log: " + s->log_path() + ")";
+            if (!episodes_started || s->restarts() >= o.restarts) throw std::runtime_error(what);
+            std::fprintf(stderr, "\n%s; restarting it (%d of %d restarts)\n", what.c_str(), s->restarts() + 1, o.restarts);
+            dead.push_back(s.get());
+          }
+    if (dead.empty()) return std::string();
+    // The restarted process talks UDP only: its peers still hold the dead one's shared-memory
+    // port mapped until its lease ends, and a newcomer that took over that port would never
+    // receive what they send there.
+    std::string restarted;
+    for (ChildProcess* s : dead) {
+      s->restart({"TTVLA_PARTICIPANT_PROFILE=" + std::string(dds::profile::kParticipantUdp)});
+      restarted += (restarted.empty() ? "" : ", ") + s->name();
+    }
+    return restarted;
   };
+  auto check_services = [&] { restart_dead_services(); };
   // The TT-VLA arm starts once the learner reads commands (sim + inference + learner) and the
   // reward service publishes progress.
   auto wait_for_arm_services = [&](std::vector<std::unique_ptr<ChildProcess>>& group) {
@@ -177,16 +199,24 @@ void run_eval(const EvalOptions& o) {
   // The sim (a reader of commands, a writer of statuses); external: also the inference service,
   // which reads commands too.
   const size_t command_readers = external && o.policy == "vla" ? 2 : 1;
-  const int join_s = external ? 120 : 30;
-  const auto discovery_deadline = Clock::now() + std::chrono::seconds(join_s);
-  while (!(commands.matched() >= command_readers && statuses.matched() >= 1)) {
-    check_services();
-    if (shutdown_requested()) throw std::runtime_error("interrupted while waiting for the services to join");
-    if (Clock::now() > discovery_deadline)
-      throw std::runtime_error("the sim" + std::string(command_readers > 1 ? " and the inference service" : "") +
-                               " did not join domain " + std::to_string(domain) + " within " + std::to_string(join_s) + " s");
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
+  auto wait_for_sim_and_policy = [&] {
+    const int join_s = external ? 120 : 30;
+    const auto discovery_deadline = Clock::now() + std::chrono::seconds(join_s);
+    // A restarted policy reads commands again; its old reader may still count until its lease ends.
+    auto policy_ready = [&] {
+      for (const auto& s : services)
+        if (s->restarts() > 0 && !s->log_contains("ready on domain")) return false;
+      return true;
+    };
+    while (!(commands.matched() >= command_readers && statuses.matched() >= 1 && policy_ready())) {
+      check_services();
+      if (shutdown_requested()) throw std::runtime_error("interrupted while waiting for the services to join");
+      if (Clock::now() > discovery_deadline)
+        throw std::runtime_error("the sim" + std::string(command_readers > 1 ? " and the inference service" : "") +
+                                 " did not join domain " + std::to_string(domain) + " within " + std::to_string(join_s) + " s");
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  };
 
   // --resume: episodes already on record are not run again (matched by task, arm and seed).
   std::vector<EpisodeRecord> records = o.resume ? read_episode_records(log_path) : std::vector<EpisodeRecord>{};
@@ -206,7 +236,10 @@ void run_eval(const EvalOptions& o) {
   int successes = 0;
   for (const auto& r : records) successes += r.success;
   // Runs one episode through DDS and returns its record.
+  // Set by run_episode: why its episode does not count (a service died during it), else empty.
+  std::string disruption;
   auto run_episode = [&](const std::string& task, const std::string& arm, uint64_t seed, int horizon) {
+    disruption.clear();
     EpisodeRecord rec{task, arm, o.policy, "", seed, next_id++};
     msg::EpisodeCommand c = dds::make_sample<msg::EpisodeCommand>();
     c.episode_id(rec.episode_id);
@@ -230,7 +263,13 @@ void run_eval(const EvalOptions& o) {
     msg::EpisodeStatus s;
     bool done = false;
     while (!done) {
-      check_services();
+      if (const std::string restarted = restart_dead_services(); !restarted.empty()) {
+        disruption = restarted + " died during the episode";
+        c.kind(msg::STOP);  // the sim ends it between two steps
+        if (!commands.write(c)) std::fprintf(stderr, "could not publish the STOP of the disrupted episode\n");
+        rec.reason = disruption;
+        break;
+      }
       if (shutdown_requested())
         throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
       if (Clock::now() - started > std::chrono::duration<double>(o.episode_timeout_s)) {
@@ -245,6 +284,9 @@ void run_eval(const EvalOptions& o) {
         rec.success = rec.finished && s.success();
         rec.reason = s.reason().to_string();
         done = true;
+        // External services: a policy that died (and was restarted by whoever runs it) shows as
+        // the sim's timeout waiting for an action.
+        if (rec.reason.rfind("no action for step", 0) == 0) disruption = rec.reason;
       }
     }
     rec.wall_s = std::chrono::duration<double>(Clock::now() - started).count();
@@ -270,17 +312,33 @@ void run_eval(const EvalOptions& o) {
             bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
                                                              std::to_string(o.update_interval), "--lr", std::to_string(o.lr)},
             o.out + "/logs/ttvla-learner.log"));
-      wait_for_arm_services(arm_services);
-      // A warm-up episode, not recorded: a writer may match a reader a little after the reader
-      // matched it, and a sample written in between never arrives; the first recorded episode
-      // then lost its first progress and stalled on the adapter it never got.
-      run_episode(tasks.front(), arm, o.seed, o.update_interval + 1);
     }
+    // The graph is complete again (at the start, and after a service was restarted): the arm's
+    // services have joined and, for TT-VLA, a warm-up episode that is not recorded has run: a
+    // writer may match a reader a little after the reader matched it, and a sample written in
+    // between never arrives; the first recorded episode then lost its first progress and stalled
+    // on the adapter it never got.
+    auto ready_for_episodes = [&] {
+      wait_for_sim_and_policy();
+      if (arm != "ttvla") return;
+      wait_for_arm_services(arm_services);
+      run_episode(tasks.front(), arm, o.seed, o.update_interval + 1);
+    };
+    ready_for_episodes();
+    episodes_started = true;
     for (const auto& task : tasks)
       for (int trial = 0; trial < o.trials; ++trial) {
         if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
-        if (on_record(task, arm, o.seed + static_cast<uint64_t>(trial))) continue;
-        EpisodeRecord rec = run_episode(task, arm, o.seed + static_cast<uint64_t>(trial), o.horizon_steps);
+        const uint64_t seed = o.seed + static_cast<uint64_t>(trial);
+        if (on_record(task, arm, seed)) continue;
+        EpisodeRecord rec = run_episode(task, arm, seed, o.horizon_steps);
+        for (int retry = 1; !disruption.empty() && retry <= o.retries; ++retry) {
+          std::fprintf(stderr, "\nepisode %s seed %llu: %s; running it again (retry %d of %d)\n", task.c_str(),
+                       static_cast<unsigned long long>(seed), disruption.c_str(), retry, o.retries);
+          ready_for_episodes();
+          rec = run_episode(task, arm, seed, o.horizon_steps);
+        }
+        if (!disruption.empty()) rec.finished = false;  // kept, with its reason, as not finished
         successes += rec.success;
         records.push_back(rec);
         episodes_log << rec.to_json().dump() << std::endl;
@@ -320,6 +378,10 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--episode-timeout", o.episode_timeout_s, "seconds before an episode is given up")->capture_default_str();
   cmd->add_flag("--resume", o.resume, "continue the run in --out: skip the episodes already in episodes.jsonl");
   cmd->add_option("--domain", o.domain, "DDS domain id (default: $TTVLA_DOMAIN, else one per run)");
+  cmd->add_option("--restarts", o.restarts, "times each local service is restarted after it died")
+      ->capture_default_str()->check(CLI::Range(0, 100));
+  cmd->add_option("--retries", o.retries, "times an episode that a dead service disrupted is run again")
+      ->capture_default_str()->check(CLI::Range(0, 100));
   cmd->add_option("--services", o.services,
                   "local: start the services as child processes; external: they run elsewhere (other hosts, "
                   "containers) and join the domain; one arm, the one they make up")

@@ -20,22 +20,46 @@ namespace ttvla::cli {
 
 ChildProcess::ChildProcess(const std::string& program, const std::vector<std::string>& args,
                            const std::string& log_path)
-    : name_(std::filesystem::path(program).filename().string()), log_path_(log_path) {
+    : name_(std::filesystem::path(program).filename().string()), log_path_(log_path), program_(program), args_(args) {
   if (access(program.c_str(), X_OK) != 0)
     throw std::runtime_error("cannot start " + program + ": not an executable (build it, or set TTVLA_BIN_DIR)");
+  spawn();
+}
+
+void ChildProcess::spawn(const std::vector<std::string>& extra_env) {
   std::error_code ec;
-  log_start_ = std::filesystem::exists(log_path, ec) ? std::filesystem::file_size(log_path, ec) : 0;
+  log_start_ = std::filesystem::exists(log_path_, ec) ? std::filesystem::file_size(log_path_, ec) : 0;
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
   posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
   std::vector<char*> argv;
-  argv.push_back(const_cast<char*>(program.c_str()));
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(const_cast<char*>(program_.c_str()));
+  for (const auto& a : args_) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
-  const int rc = posix_spawn(&pid_, program.c_str(), &actions, nullptr, argv.data(), environ);
+  // This process's environment, with `extra_env` (NAME=value) replacing or adding variables.
+  std::vector<std::string> env_strings;
+  for (char** e = environ; *e; ++e) {
+    const std::string entry(*e);
+    bool replaced = false;
+    for (const auto& extra : extra_env) replaced |= entry.compare(0, extra.find('=') + 1, extra, 0, extra.find('=') + 1) == 0;
+    if (!replaced) env_strings.push_back(entry);
+  }
+  env_strings.insert(env_strings.end(), extra_env.begin(), extra_env.end());
+  std::vector<char*> envp;
+  for (auto& e : env_strings) envp.push_back(e.data());
+  envp.push_back(nullptr);
+  const int rc = posix_spawn(&pid_, program_.c_str(), &actions, nullptr, argv.data(), envp.data());
   posix_spawn_file_actions_destroy(&actions);
-  if (rc != 0) throw std::runtime_error("cannot start " + program + ": " + std::strerror(rc));
+  if (rc != 0) throw std::runtime_error("cannot start " + program_ + ": " + std::strerror(rc));
+  exited_ = false;
+  status_ = 0;
+}
+
+void ChildProcess::restart(const std::vector<std::string>& extra_env) {
+  stop();
+  ++restarts_;
+  spawn(extra_env);
 }
 
 ChildProcess::~ChildProcess() { stop(); }

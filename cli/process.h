@@ -30,13 +30,23 @@ class ChildProcess {
   bool log_contains(const std::string& text) const;
   // SIGTERM, wait up to `grace`, then SIGKILL.
   void stop(std::chrono::milliseconds grace = std::chrono::milliseconds(3000));
+  // Starts the same program again (after stop() if it still runs), with `extra_env` (NAME=value)
+  // added to the environment; its log is appended to and log_contains() looks at what the new
+  // process writes.
+  void restart(const std::vector<std::string>& extra_env = {});
+  int restarts() const { return restarts_; }
 
  private:
+  void spawn(const std::vector<std::string>& extra_env = {});
+
   pid_t pid_ = -1;
   int status_ = 0;
   bool exited_ = false;
   std::string name_, log_path_;
   uintmax_t log_start_ = 0;  // the log's size when the process started (logs are appended to)
+  std::string program_;
+  std::vector<std::string> args_;
+  int restarts_ = 0;
 };
 
 // Folder of the ttvla executables: $TTVLA_BIN_DIR, else the folder of the running `ttvla`.

@@ -111,6 +111,8 @@ class InferenceService {
 
   // Starts the episode of an observation: its command gives the seed, mode and continual flag.
   void start_episode(uint64_t episode_id) {
+    note_learners();
+    learner_changed_this_episode_ = false;
     auto it = commands_by_episode_.find(episode_id);
     const auto deadline = Clock::now() + std::chrono::milliseconds(options_.command_wait_ms);
     while (it == commands_by_episode_.end() && Clock::now() < deadline && !shutdown_requested()) {
@@ -163,19 +165,43 @@ class InferenceService {
     return true;
   }
 
+  // A learner that leaves (dies, is stopped) takes no adapter with it: the policy keeps acting
+  // with the last one applied, and says so. A learner that joins mid-episode (a restarted one)
+  // has not seen the episode's beginning and cannot send the adapters due. Either way, waits
+  // resume with the next episode. Counted as matched writers of ttvla/lora_delta: a restarted
+  // learner can join before the dead one's lease ends.
+  void note_learners() {
+    const size_t learners = deltas_.matched();
+    if (learners == learners_) return;
+    if (learners < learners_) {
+      spdlog::warn("episode {}: a learner left the graph ({} remain); keeping adapter version {} and not waiting for "
+                   "updates for the rest of the episode", episode_, learners, adapter_version_);
+    } else {
+      spdlog::info("episode {}: a learner joined (a writer of ttvla/lora_delta; {} now)", episode_, learners);
+    }
+    learners_ = learners;
+    learner_changed_this_episode_ = true;
+  }
+
   // Lockstep with a learner present: wait (bounded) until the adapter due at `step` is applied.
   void wait_for_due_adapter(uint32_t step) {
-    if (!lockstep_ || deltas_.matched() == 0 || options_.update_interval <= 0) return;
+    note_learners();
+    if (!lockstep_ || learners_ == 0 || learner_changed_this_episode_ || options_.update_interval <= 0) return;
     const uint32_t due = step / static_cast<uint32_t>(options_.update_interval);
     if (adapter_version_ >= due) return;
     const auto deadline = Clock::now() + std::chrono::milliseconds(options_.adapter_wait_ms);
-    while (adapter_version_ < due && !shutdown_requested()) {
+    while (adapter_version_ < due && !shutdown_requested() && Clock::now() < deadline) {
       {
+        // Wakes at least every 100 ms to see a learner leave or join.
         std::unique_lock lock(mutex_);
-        if (!pending_ && !arrived_.wait_until(lock, deadline, [this] { return pending_.has_value(); })) break;
+        const auto until = std::min(deadline, Clock::now() + std::chrono::milliseconds(100));
+        arrived_.wait_until(lock, until, [this] { return pending_.has_value(); });
       }
       apply_pending();
+      note_learners();
+      if (learner_changed_this_episode_) return;  // no adapter is coming for this episode
     }
+    note_learners();
     if (adapter_version_ < due && (++adapter_timeouts_ <= 5 || adapter_timeouts_ % 100 == 0))
       spdlog::warn("episode {} step {}: adapter version {} is due but not here after {} ms; acting with version {} "
                    "({} such waits so far)", episode_, step, due, options_.adapter_wait_ms, adapter_version_,
@@ -232,6 +258,8 @@ class InferenceService {
   dds::Reader<msg::LoraDelta> deltas_;     // last member: its callback uses the members above
   std::map<uint64_t, msg::EpisodeCommand> commands_by_episode_;
   uint64_t episode_ = ~0ull, seed_ = 0;
+  size_t learners_ = 0;  // matched writers of ttvla/lora_delta, as last seen
+  bool learner_changed_this_episode_ = false;
   bool lockstep_ = true, continual_ = false;
   uint32_t horizon_ = 0;  // of the current episode; 0 when its command was not seen
   uint32_t adapter_version_ = 0;

@@ -9,6 +9,7 @@
 #include <CLI/CLI.hpp>
 
 #include <chrono>
+#include <deque>
 #include <set>
 #include <thread>
 
@@ -46,7 +47,12 @@ class SimService {
     spdlog::info("ready on domain {} (partition '{}')", participant_.domain_id(), participant_.partition());
     msg::EpisodeCommand command;
     while (!shutdown_requested()) {
-      if (!commands_.take(command, std::chrono::milliseconds(200))) continue;
+      if (!deferred_.empty()) {
+        command = deferred_.front();
+        deferred_.pop_front();
+      } else if (!commands_.take(command, std::chrono::milliseconds(200))) {
+        continue;
+      }
       if (command.kind() != msg::START) continue;  // STOP outside an episode: nothing to stop
       // EpisodeCommand is TRANSIENT_LOCAL: a restarted reader sees the last command again.
       if (!finished_.insert(command.episode_id()).second) continue;
@@ -81,12 +87,18 @@ class SimService {
     if (!states_.write(s)) spdlog::error("episode {} step {}: sim state not published", episode_id, step);
   }
 
-  // A STOP for this episode arrived (checked between steps).
+  // A STOP for this episode arrived (checked between steps and while waiting for an action).
+  // Other commands (the next episode's START) are kept for the main loop.
   bool stop_requested(uint64_t episode_id) {
     msg::EpisodeCommand c;
-    while (commands_.try_take(c))
-      if (c.kind() == msg::STOP && c.episode_id() == episode_id) return true;
-    return false;
+    bool stop = false;
+    while (commands_.try_take(c)) {
+      if (c.kind() == msg::STOP && c.episode_id() == episode_id)
+        stop = true;
+      else if (c.kind() == msg::START)
+        deferred_.push_back(c);
+    }
+    return stop;
   }
 
   // Lockstep needs a policy: a reader of observations or sim state and a writer of actions.
@@ -108,6 +120,10 @@ class SimService {
     while (!shutdown_requested()) {
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
       if (left.count() <= 0) return false;
+      if (stop_requested(episode_id)) {
+        stopped_ = true;
+        return false;
+      }
       if (!actions_.take(a, std::min(left, std::chrono::milliseconds(100)))) continue;
       if (a.episode_id() != episode_id || a.step() != step) {
         ++stale_actions_;  // an answer to another episode or step (late, duplicate, foreign)
@@ -174,9 +190,11 @@ class SimService {
         return;
       }
       if (lockstep) {
+        stopped_ = false;
         if (!wait_for_action(id, t, &action)) {
-          const std::string why = "no action for step " + std::to_string(t) + " within " +
-                                  std::to_string(options_.action_timeout_s) + " s (lockstep)";
+          const std::string why = stopped_ ? "stopped at step " + std::to_string(t)
+                                           : "no action for step " + std::to_string(t) + " within " +
+                                                 std::to_string(options_.action_timeout_s) + " s (lockstep)";
           spdlog::warn("episode {}: {}", id, why);
           publish_status(c, msg::FAILED, t, false, why);
           return;
@@ -214,6 +232,8 @@ class SimService {
   dds::Reader<msg::EpisodeCommand> commands_;
   dds::Reader<msg::Action> actions_;
   std::set<uint64_t> finished_;
+  std::deque<msg::EpisodeCommand> deferred_;  // STARTs that arrived during an episode
+  bool stopped_ = false;                      // the last wait_for_action ended by a STOP
   uint64_t stale_actions_ = 0;
 };
 

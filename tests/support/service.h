@@ -81,6 +81,8 @@ class Service {
     return -1;
   }
 
+  pid_t pid() const { return pid_; }
+
   std::string log() const {
     std::ifstream in(log_path_);
     std::stringstream ss;
