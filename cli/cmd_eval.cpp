@@ -51,7 +51,25 @@ struct EvalOptions {
   bool resume = false;
   int restarts = 3;  // per local service
   int retries = 2;   // per episode disrupted by a service that died
+  int workers = 1;   // worker groups (sim, policy, reward, learner each), one DDS domain each
+  int shard_index = 0, shard_count = 1;  // this process runs episodes index % count == index
 };
+
+// The options as `ttvla eval` arguments, for the worker processes of --workers (all but --out,
+// --domain, --workers and the shard, which the caller sets per worker).
+std::vector<std::string> to_args(const EvalOptions& o) {
+  std::vector<std::string> a = {"eval", "--catalog", o.files.catalog, "--tasks", o.files.tasks, "--policy", o.policy,
+                                "--suite", o.suite, "--trials", std::to_string(o.trials), "--seed", std::to_string(o.seed),
+                                "--arms", o.arms, "--mode", o.mode, "--horizon", std::to_string(o.horizon_steps),
+                                "--episode-timeout", std::to_string(o.episode_timeout_s), "--weights", o.weights,
+                                "--temperature", std::to_string(o.temperature), "--estimator", o.estimator,
+                                "--update-interval", std::to_string(o.update_interval), "--lr", std::to_string(o.lr),
+                                "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
+                                "--services", o.services};
+  if (o.greedy) a.push_back("--greedy");
+  if (o.resume) a.push_back("--resume");
+  return a;
+}
 
 nlohmann::json report_header(const EvalOptions& o) {
   nlohmann::json j = {{"suite", o.suite},   {"policy", o.policy}, {"trials", o.trials},
@@ -95,6 +113,18 @@ std::vector<std::string> split(const std::string& s, char sep) {
     start = end + 1;
   }
   return out;
+}
+
+// results.json, .csv, .md and plots of `records` in o.out, and the table on stdout.
+void finish_report(const EvalOptions& o, const sim::TaskSuite& suite, const std::vector<std::string>& tasks,
+                   const std::vector<std::string>& arms, const std::vector<EpisodeRecord>& records) {
+  TaskGroups groups;
+  for (const char* group : {"execution", "vision", "semantics", "training"})
+    groups.emplace_back(group, suite.resolve_suite(group));
+  write_eval_report(o.out, report_header(o), tasks, arms, records, groups, o.update_interval);
+  print_table(tasks, arms, records);
+  std::printf("\nwrote %s/results.json (%zu episodes), results.csv, results.md (Table 1 layout) and plots\n",
+              o.out.c_str(), records.size());
 }
 
 void run_eval(const EvalOptions& o) {
@@ -227,7 +257,7 @@ void run_eval(const EvalOptions& o) {
   };
   if (o.resume) std::fprintf(stderr, "resuming: %zu episodes on record in %s\n", records.size(), log_path.c_str());
   std::ofstream episodes_log(log_path, std::ios::app);
-  const int total = static_cast<int>(tasks.size() * arms.size()) * o.trials;
+  const int total = (static_cast<int>(tasks.size() * arms.size()) * o.trials + o.shard_count - 1 - o.shard_index) / o.shard_count;
   ProgressBar bar("episodes", total);
   // Episode ids are unique per run (time-based prefix), so a sim never mistakes a new run's
   // episode for one it already ran.
@@ -326,9 +356,14 @@ void run_eval(const EvalOptions& o) {
     };
     ready_for_episodes();
     episodes_started = true;
-    for (const auto& task : tasks)
+    for (size_t task_index = 0; task_index < tasks.size(); ++task_index)
       for (int trial = 0; trial < o.trials; ++trial) {
+        const std::string& task = tasks[task_index];
         if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
+        // --workers: this worker's share; every arm of a (task, trial) runs in the same worker.
+        if ((task_index * static_cast<size_t>(o.trials) + static_cast<size_t>(trial)) % static_cast<size_t>(o.shard_count) !=
+            static_cast<size_t>(o.shard_index))
+          continue;
         const uint64_t seed = o.seed + static_cast<uint64_t>(trial);
         if (on_record(task, arm, seed)) continue;
         EpisodeRecord rec = run_episode(task, arm, seed, o.horizon_steps);
@@ -347,13 +382,57 @@ void run_eval(const EvalOptions& o) {
       }
     arm_services_now = nullptr;
   }
-  TaskGroups groups;
-  for (const char* group : {"execution", "vision", "semantics", "training"})
-    groups.emplace_back(group, suite.resolve_suite(group));
-  write_eval_report(o.out, report_header(o), tasks, arms, records, groups, o.update_interval);
-  print_table(tasks, arms, records);
-  std::printf("\nwrote %s/results.json (%zu episodes), results.csv, results.md (Table 1 layout) and plots\n",
-              o.out.c_str(), records.size());
+  finish_report(o, suite, tasks, arms, records);
+}
+
+// --workers N: N `ttvla eval` processes, each with its own services on a DDS domain of its own
+// and an N-th of the episodes (OUT/workers/<i>), merged into OUT when all are done.
+void run_eval_workers(const EvalOptions& o) {
+  if (o.services != "local") throw std::invalid_argument("--workers starts its own services: it needs --services local");
+  const std::vector<std::string> arms = split(o.arms, ',');
+  const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
+  const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
+  const int base = o.domain >= 0 ? o.domain
+                                 : (std::getenv("TTVLA_DOMAIN") ? std::atoi(std::getenv("TTVLA_DOMAIN"))
+                                                                : 100 + static_cast<int>(getpid() % 100));
+  std::filesystem::create_directories(o.out + "/workers");
+  std::vector<std::unique_ptr<ChildProcess>> workers;
+  for (int i = 0; i < o.workers; ++i) {
+    std::vector<std::string> args = to_args(o);
+    const std::string dir = o.out + "/workers/" + std::to_string(i);
+    args.insert(args.end(), {"--out", dir, "--domain", std::to_string((base + i) % 233), "--shard",
+                             std::to_string(i) + "/" + std::to_string(o.workers)});
+    workers.push_back(std::make_unique<ChildProcess>(executable_dir() + "/ttvla", args, dir + ".log"));
+  }
+  const int total = static_cast<int>(tasks.size() * arms.size()) * o.trials;
+  ProgressBar bar("episodes", total);
+  auto finished_episodes = [&] {
+    int n = 0;
+    for (int i = 0; i < o.workers; ++i) {
+      std::ifstream in(o.out + "/workers/" + std::to_string(i) + "/episodes.jsonl");
+      for (std::string line; std::getline(in, line);) ++n;
+    }
+    return n;
+  };
+  for (bool running = true; running;) {
+    running = false;
+    for (auto& w : workers) running |= w->running();
+    if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/workers/*/episodes.jsonl");
+    bar.update(finished_episodes(), std::to_string(o.workers) + " workers");
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  }
+  for (auto& w : workers)
+    if (w->exit_description() != "exited with status 0")
+      throw std::runtime_error("a worker " + w->exit_description() + " (log: " + w->log_path() +
+                               "); its finished episodes are kept: run again with --resume");
+  std::vector<EpisodeRecord> records;
+  std::ofstream merged(o.out + "/episodes.jsonl", std::ios::trunc);
+  for (int i = 0; i < o.workers; ++i)
+    for (auto& r : read_episode_records(o.out + "/workers/" + std::to_string(i) + "/episodes.jsonl")) {
+      merged << r.to_json().dump() << "\n";
+      records.push_back(std::move(r));
+    }
+  finish_report(o, suite, tasks, arms, records);
 }
 
 void add_eval_options(CLI::App* cmd, EvalOptions& o) {
@@ -382,6 +461,19 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
       ->capture_default_str()->check(CLI::Range(0, 100));
   cmd->add_option("--retries", o.retries, "times an episode that a dead service disrupted is run again")
       ->capture_default_str()->check(CLI::Range(0, 100));
+  cmd->add_option("--workers", o.workers, "worker groups (sim, policy, reward, learner each, a DDS domain each) "
+                                         "that share the episodes")
+      ->capture_default_str()->check(CLI::Range(1, 32));
+  static std::string shard;
+  cmd->add_option("--shard", shard, "I/N: run only the episodes whose index is I modulo N (what --workers gives each worker)")
+      ->each([&o](const std::string& text) {
+        const size_t slash = text.find('/');
+        if (slash == std::string::npos) throw CLI::ValidationError("--shard", "expected I/N, got '" + text + "'");
+        o.shard_index = std::stoi(text.substr(0, slash));
+        o.shard_count = std::stoi(text.substr(slash + 1));
+        if (o.shard_count < 1 || o.shard_index < 0 || o.shard_index >= o.shard_count)
+          throw CLI::ValidationError("--shard", "expected 0 <= I < N, got '" + text + "'");
+      });
   cmd->add_option("--services", o.services,
                   "local: start the services as child processes; external: they run elsewhere (other hosts, "
                   "containers) and join the domain; one arm, the one they make up")
@@ -397,7 +489,10 @@ void add_eval_command(CLI::App& app) {
   cmd->add_option("--out", opts->out, "output folder")->required();
   cmd->callback([opts] {
     install_shutdown_handlers();
-    run_eval(*opts);
+    if (opts->workers > 1)
+      run_eval_workers(*opts);
+    else
+      run_eval(*opts);
   });
 }
 

@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <nlohmann/json.hpp>
 
 #include "ttvla/sim/dataset.h"
@@ -123,4 +124,35 @@ TEST(Eval, ArmsAreComparedPairedAndResumeSkipsWhatIsOnRecord) {
   EXPECT_TRUE(std::filesystem::exists(out + "/results.csv"));
   EXPECT_TRUE(std::filesystem::exists(out + "/success.png"));
   EXPECT_TRUE(std::filesystem::exists(out + "/progress.png"));
+}
+
+// --workers: two worker groups (each its own sim and policy on a DDS domain of its own) share the
+// episodes; the merged results hold every seed once, and each worker ran its half.
+TEST(Eval, WorkersShareTheEpisodesAndTheirResultsAreMerged) {
+  const std::string out = ::testing::TempDir() + "ttvla-eval-workers-" + std::to_string(getpid());
+  setenv("TTVLA_PARTITION", ("eval-workers-" + std::to_string(getpid())).c_str(), 1);
+  std::filesystem::remove_all(out);
+  const std::string cmd = std::string(TTVLA_BINARY_DIR) +
+                          "/bin/ttvla eval --policy expert --suite training --trials 4 --seed 10 --horizon 60 --workers 2 "
+                          "--out " + out + " > " + out + ".log 2>&1";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << "see " << out << ".log";
+  std::ifstream in(out + "/results.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  ASSERT_EQ(j["tasks"].size(), 1u);
+  EXPECT_EQ(j["tasks"][0]["seeds"], (std::vector<int>{10, 11, 12, 13}));
+  std::set<int> domains;
+  for (int worker = 0; worker < 2; ++worker) {
+    const std::string dir = out + "/workers/" + std::to_string(worker);
+    std::ifstream records(dir + "/episodes.jsonl");
+    int lines = 0;
+    for (std::string line; std::getline(records, line);) ++lines;
+    EXPECT_EQ(lines, 2) << dir;
+    std::ifstream sim_log(dir + "/logs/ttvla-sim.log");
+    const std::string log(std::istreambuf_iterator<char>(sim_log), {});
+    const size_t at = log.find("ready on domain ");
+    ASSERT_NE(at, std::string::npos) << log;
+    domains.insert(std::atoi(log.c_str() + at + 16));
+  }
+  EXPECT_EQ(domains.size(), 2u) << "each worker group on its own domain";
+  std::filesystem::remove_all(out);
 }
