@@ -14,8 +14,9 @@ PACKAGES=(
   libyaml-cpp-dev libspdlog-dev nlohmann-json3-dev libcli11-dev libzstd-dev zstd zlib1g-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3
-  # deployment: the compose file is validated in the tests (docker itself is not needed)
-  docker-compose
+  # deployment: the compose file is validated in the tests (docker itself is not needed); network
+  # namespaces for the multi-host test; certificates for DDS Security
+  docker-compose python3-yaml iproute2 openssl
 )
 
 # The MCAP cross-check (tests/mcap_reader) runs the reference TypeScript reader on Node.js; a
