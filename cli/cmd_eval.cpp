@@ -48,6 +48,7 @@ struct EvalOptions {
   std::string estimator = "oracle";
   int update_interval = 8;
   float lr = 1e-4f;
+  std::string advantage = "progress";
   bool resume = false;
   int restarts = 3;  // per local service
   int retries = 2;   // per episode disrupted by a service that died
@@ -64,7 +65,7 @@ std::vector<std::string> to_args(const EvalOptions& o) {
                                 "--episode-timeout", std::to_string(o.episode_timeout_s), "--weights", o.weights,
                                 "--temperature", std::to_string(o.temperature), "--estimator", o.estimator,
                                 "--update-interval", std::to_string(o.update_interval), "--lr", std::to_string(o.lr),
-                                "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
+                                "--advantage", o.advantage, "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
                                 "--services", o.services};
   if (o.greedy) a.push_back("--greedy");
   if (o.resume) a.push_back("--resume");
@@ -82,6 +83,7 @@ nlohmann::json report_header(const EvalOptions& o) {
     j["estimator"] = o.estimator;
     j["update_interval"] = o.update_interval;
     j["lr"] = o.lr;
+    j["advantage"] = o.advantage;
   }
   return j;
 }
@@ -340,7 +342,8 @@ void run_eval(const EvalOptions& o) {
       if (!external)
         arm_services.push_back(std::make_unique<ChildProcess>(
             bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
-                                                             std::to_string(o.update_interval), "--lr", std::to_string(o.lr)},
+                                                             std::to_string(o.update_interval), "--lr", std::to_string(o.lr),
+                                                             "--advantage", o.advantage},
             o.out + "/logs/ttvla-learner.log"));
     }
     // The graph is complete again (at the start, and after a service was restarted): the arm's
@@ -446,6 +449,8 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
       ->check(CLI::IsMember({"oracle", "external"}))->capture_default_str();
   cmd->add_option("--lr", o.lr, "--arms ttvla: the learner's AdamW learning rate")
       ->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--advantage", o.advantage, "--arms ttvla: the learner's advantage, progress (r_t) or gae")
+      ->check(CLI::IsMember({"progress", "gae"}))->capture_default_str();
   cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();
