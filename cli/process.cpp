@@ -37,15 +37,18 @@ void ChildProcess::spawn(const std::vector<std::string>& extra_env) {
   argv.push_back(const_cast<char*>(program_.c_str()));
   for (const auto& a : args_) argv.push_back(const_cast<char*>(a.c_str()));
   argv.push_back(nullptr);
-  // This process's environment, with `extra_env` (NAME=value) replacing or adding variables.
+  // This process's environment, with `extra_env` (NAME=value) replacing or adding variables. A
+  // service takes its DDS Security identity from its own name, never from the caller's.
+  auto name_of = [](const std::string& entry) { return entry.substr(0, entry.find('=')); };
   std::vector<std::string> env_strings;
   for (char** e = environ; *e; ++e) {
-    const std::string entry(*e);
-    bool replaced = false;
-    for (const auto& extra : extra_env) replaced |= entry.compare(0, extra.find('=') + 1, extra, 0, extra.find('=') + 1) == 0;
+    const std::string entry(*e), name = name_of(entry);
+    bool replaced = name == "TTVLA_SECURITY_IDENTITY";
+    for (const auto& extra : extra_env) replaced |= name_of(extra) == name;
     if (!replaced) env_strings.push_back(entry);
   }
-  env_strings.insert(env_strings.end(), extra_env.begin(), extra_env.end());
+  for (const auto& extra : extra_env)
+    if (extra.find('=') != std::string::npos) env_strings.push_back(extra);
   std::vector<char*> envp;
   for (auto& e : env_strings) envp.push_back(e.data());
   envp.push_back(nullptr);

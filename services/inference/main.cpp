@@ -174,13 +174,15 @@ class InferenceService {
     const size_t learners = deltas_.matched();
     if (learners == learners_) return;
     if (learners < learners_) {
-      spdlog::warn("episode {}: a learner left the graph ({} remain); keeping adapter version {} and not waiting for "
-                   "updates for the rest of the episode", episode_, learners, adapter_version_);
+      spdlog::warn("episode {}: a learner left the graph ({} remain); keeping adapter version {}{}", episode_, learners,
+                   adapter_version_, learners == 0 ? " and not waiting for updates for the rest of the episode" : "");
+      // A dead learner whose lease ends after its replacement joined changes nothing more.
+      if (learners == 0) learner_changed_this_episode_ = true;
     } else {
       spdlog::info("episode {}: a learner joined (a writer of ttvla/lora_delta; {} now)", episode_, learners);
+      learner_changed_this_episode_ = true;
     }
     learners_ = learners;
-    learner_changed_this_episode_ = true;
   }
 
   // Lockstep with a learner present: wait (bounded) until the adapter due at `step` is applied.

@@ -55,7 +55,9 @@ std::map<std::string, std::vector<nlohmann::json>> load(const std::string& file,
   std::map<std::string, std::vector<nlohmann::json>> by_topic;
   mcap::MessageView m;
   while (reader.next(m)) {
-    const std::string& topic = reader.channels().at(m.channel_id).topic;
+    const auto channel = reader.channels().find(m.channel_id);
+    if (channel == reader.channels().end()) continue;  // a message of an undeclared channel
+    const std::string& topic = channel->second.topic;
     const auto spec = std::find_if(selected.begin(), selected.end(), [&](const auto& s) { return s.topic == topic; });
     if (spec == selected.end()) continue;  // the camera view (same pixels as the observation), unselected
     nlohmann::json j = to_json(*spec, m.data, m.size);

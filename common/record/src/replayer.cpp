@@ -109,7 +109,6 @@ struct Replayer::Impl {
   std::map<uint64_t, int64_t> episode_rank;
   std::string pacer_topic;
   std::vector<std::string> answer_topics;
-  std::vector<std::unique_ptr<dds::RawReader>> answer_readers;
   std::vector<std::pair<LoopKey, AnswerKey>> expected;  // sorted by LoopKey
   std::mutex mutex;
   std::condition_variable answered;
@@ -117,6 +116,8 @@ struct Replayer::Impl {
   // options.answers_path: the answers as they arrive (under `mutex`).
   std::unique_ptr<mcap::Writer> answers;
   std::vector<uint16_t> answer_channels;  // by answer topic index
+  // Last: destroyed first, so that no callback runs on the members above once they are gone.
+  std::vector<std::unique_ptr<dds::RawReader>> answer_readers;
 
   Impl(const std::string& path, ReplayOptions o) : options(std::move(o)), reader(path) {}
 
