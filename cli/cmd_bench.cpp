@@ -51,6 +51,7 @@ struct BenchOptions {
   int episodes = 3;
   int iterations = 200;
   std::string weights = policy::default_model_path();
+  std::string progress_weights = policy::default_model_path("progress.safetensors");
   bool secure = false;
 };
 
@@ -189,13 +190,15 @@ void add_bench_command(CLI::App& app) {
   cmd->add_option("--json", opts->json_path, "also write the figures to this JSON file");
   cmd->add_option("--episodes", opts->episodes, "expert episodes per measurement")->capture_default_str();
   cmd->add_option("--weights", opts->weights, "loop, record: the policy's weights")->capture_default_str();
+  cmd->add_option("--progress-weights", opts->progress_weights, "loop: the learned progress estimator's weights")
+      ->capture_default_str();
   cmd->add_flag("--secure", opts->secure, "loop: also run the distributed loop with DDS Security");
   cmd->add_option("--iterations", opts->iterations, "policy: timed iterations per figure")->capture_default_str();
   cmd->callback([opts] {
     if (opts->what == "policy")
       run_bench_policy(opts->json_path, opts->iterations);
     else if (opts->what == "loop")
-      run_bench_loop(opts->files, opts->json_path, opts->episodes, opts->weights, opts->secure);
+      run_bench_loop(opts->files, opts->json_path, opts->episodes, opts->weights, opts->progress_weights, opts->secure);
     else if (opts->what == "record")
       run_bench_record(opts->files, opts->json_path, opts->episodes, opts->weights);
     else

@@ -1,6 +1,7 @@
 // `ttvla bench loop`: the TT-VLA loop's speed, in one run.
 //   learner_update_ms_p50         one PPO update on the LoRA adapter (K = 8 transitions)
-//   reward_ms_p50                 the progress estimator per frame (oracle: staged progress)
+//   reward_ms_p50                 the progress estimator per 640x480 frame (learned: resize, trunk
+//                                 and head; oracle_reward_ms_p50: staged progress from sim state)
 //   loop_steps_per_s_inprocess    Env + Actor + estimator + TestTimeLearner in this process, no DDS
 //   loop_steps_per_s_distributed  the same components as four processes in lockstep through DDS
 //                                 (`ttvla eval --arms ttvla`), from each episode's wall time
@@ -23,6 +24,7 @@
 #include "process.h"
 #include "ttvla/learner/test_time_learner.h"
 #include "ttvla/policy/actor.h"
+#include "ttvla/progress/progress_net.h"
 #include "ttvla/sim/env.h"
 
 namespace ttvla::cli {
@@ -36,16 +38,18 @@ double ms_between(Clock::time_point a, Clock::time_point b) {
 }  // namespace
 
 void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights,
-                    bool secure) {
+                    const std::string& progress_weights, bool secure) {
   const sim::Catalog catalog = sim::load_catalog(files.catalog);
   const sim::TaskSuite suite = sim::TaskSuite::load(files.tasks);
   const policy::CompactVla base = policy::CompactVla::load(weights);
   policy::Actor actor(base, {});
   learner::TestTimeLearner learner(base, {});
+  const progress::ProgressNet progress_net = progress::ProgressNet::load(progress_weights);
+  progress::ProgressEstimator estimator(progress_net);
   sim::Env env(catalog, suite);
   const int horizon = sim::kDefaultHorizonSteps;
 
-  std::vector<double> update_ms, reward_ms, episode_s;
+  std::vector<double> update_ms, reward_ms, oracle_ms, episode_s;
   int calls = 0;
   std::vector<learner::AdapterUpdate> updates;
   for (int e = 0; e < episodes; ++e) {
@@ -54,13 +58,17 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
     actor.start_episode(static_cast<uint64_t>(e));
     learner.begin_episode(static_cast<uint64_t>(e) + 1, horizon, false);
     const std::vector<int32_t> instruction = base.tokenizer.encode(env.instruction());
+    estimator.reset(env.instruction());
     calls = 0;
     for (int t = 0; t <= horizon; ++t) {
       const sim::Proprio proprio = env.proprio();
       const policy::VlaInput in{env.rgb().data(), env.width(), env.height(), proprio.data(), &instruction};
       const auto r0 = Clock::now();
-      const double p = env.staged_progress();
-      reward_ms.push_back(ms_between(r0, Clock::now()));
+      const double p = estimator.score(env.rgb().data(), env.width(), env.height());
+      const auto r1 = Clock::now();
+      (void)env.staged_progress();
+      reward_ms.push_back(ms_between(r0, r1));
+      oracle_ms.push_back(ms_between(r1, Clock::now()));
       ++calls;
       learner.add_observation(e + 1, t, in);
       learner.add_progress({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t), p});
@@ -86,10 +94,13 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
   nlohmann::json j;
   j["episodes"] = episodes;
   j["horizon_steps"] = horizon;
-  j["estimator"] = "oracle";
+  j["estimator"] = "learned";
+  j["progress_model_id"] = progress_net.model_id();
   j["learner_update_ms_p50"] = percentile(update_ms, 0.5);
   j["learner_update_ms_p90"] = percentile(update_ms, 0.9);
   j["reward_ms_p50"] = percentile(reward_ms, 0.5);
+  j["reward_ms_p90"] = percentile(reward_ms, 0.9);
+  j["oracle_reward_ms_p50"] = percentile(oracle_ms, 0.5);
   j["estimator_calls_per_episode"] = calls;
   j["loop_steps_per_s_inprocess"] = horizon / percentile(episode_s, 0.5);
 
@@ -101,7 +112,8 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
     if (!security_dir.empty()) setenv("TTVLA_SECURITY_DIR", security_dir.c_str(), 1);
     {
       ChildProcess eval(executable_dir() + "/ttvla",
-                        {"eval", "--policy", "vla", "--weights", weights, "--arms", "ttvla", "--estimator", "oracle",
+                        {"eval", "--policy", "vla", "--weights", weights, "--arms", "ttvla", "--estimator", "learned",
+                         "--progress-weights", progress_weights,
                          "--suite", "training", "--trials", std::to_string(episodes), "--seed", "0", "--out", out},
                         out + ".log");
       while (eval.running()) std::this_thread::sleep_for(std::chrono::milliseconds(100));

@@ -7,10 +7,13 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <memory>
+#include <set>
+#include <tuple>
 #include <stdexcept>
 #include <thread>
 
@@ -45,7 +48,8 @@ struct EvalOptions {
   float temperature = 1.0f;
   bool greedy = false;
   // --arms ttvla
-  std::string estimator = "oracle";
+  std::string estimator = "learned";
+  std::string progress_weights = policy::default_model_path("progress.safetensors");
   int update_interval = 8;
   float lr = 1e-4f;
   std::string advantage = "progress";
@@ -57,14 +61,22 @@ struct EvalOptions {
 };
 
 // The options as `ttvla eval` arguments, for the worker processes of --workers (all but --out,
-// --domain, --workers and the shard, which the caller sets per worker).
+// --domain, --workers and the shard, which the caller sets per worker). Floats keep every digit
+// (std::to_string would turn --lr 1e-7 into 0.000000).
+std::string exact(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.9g", v);
+  return text;
+}
+
 std::vector<std::string> to_args(const EvalOptions& o) {
   std::vector<std::string> a = {"eval", "--catalog", o.files.catalog, "--tasks", o.files.tasks, "--policy", o.policy,
                                 "--suite", o.suite, "--trials", std::to_string(o.trials), "--seed", std::to_string(o.seed),
                                 "--arms", o.arms, "--mode", o.mode, "--horizon", std::to_string(o.horizon_steps),
-                                "--episode-timeout", std::to_string(o.episode_timeout_s), "--weights", o.weights,
-                                "--temperature", std::to_string(o.temperature), "--estimator", o.estimator,
-                                "--update-interval", std::to_string(o.update_interval), "--lr", std::to_string(o.lr),
+                                "--episode-timeout", exact(o.episode_timeout_s), "--weights", o.weights,
+                                "--temperature", exact(o.temperature), "--estimator", o.estimator,
+                                "--progress-weights", o.progress_weights,
+                                "--update-interval", std::to_string(o.update_interval), "--lr", exact(o.lr),
                                 "--advantage", o.advantage, "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
                                 "--services", o.services};
   if (o.greedy) a.push_back("--greedy");
@@ -81,6 +93,7 @@ nlohmann::json report_header(const EvalOptions& o) {
     j["temperature"] = o.temperature;
     j["greedy"] = o.greedy;
     j["estimator"] = o.estimator;
+    if (o.estimator == "learned") j["progress_weights"] = o.progress_weights;
     j["update_interval"] = o.update_interval;
     j["lr"] = o.lr;
     j["advantage"] = o.advantage;
@@ -169,7 +182,7 @@ void run_eval(const EvalOptions& o) {
                                                         std::vector<std::string>{"--catalog", o.files.catalog},
                                                         o.out + "/logs/ttvla-expert.log"));
     } else {
-      std::vector<std::string> args = {"--weights", o.weights, "--temperature", std::to_string(o.temperature)};
+      std::vector<std::string> args = {"--weights", o.weights, "--temperature", exact(o.temperature)};
       if (o.greedy) args.push_back("--greedy");
       args.insert(args.end(), {"--update-interval", std::to_string(o.update_interval)});
       services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-inference", args,
@@ -338,11 +351,12 @@ void run_eval(const EvalOptions& o) {
     if (arm == "ttvla") {
       if (!external && o.estimator != "external")  // external: the user's own publisher of ttvla/progress joins
         arm_services.push_back(std::make_unique<ChildProcess>(
-            bin + "/ttvla-reward", std::vector<std::string>{"--estimator", o.estimator}, o.out + "/logs/ttvla-reward.log"));
+            bin + "/ttvla-reward", std::vector<std::string>{"--estimator", o.estimator, "--weights", o.progress_weights},
+            o.out + "/logs/ttvla-reward.log"));
       if (!external)
         arm_services.push_back(std::make_unique<ChildProcess>(
             bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
-                                                             std::to_string(o.update_interval), "--lr", std::to_string(o.lr),
+                                                             std::to_string(o.update_interval), "--lr", exact(o.lr),
                                                              "--advantage", o.advantage},
             o.out + "/logs/ttvla-learner.log"));
     }
@@ -398,6 +412,9 @@ void run_eval_workers(const EvalOptions& o) {
   const int base = o.domain >= 0 ? o.domain
                                  : (std::getenv("TTVLA_DOMAIN") ? std::atoi(std::getenv("TTVLA_DOMAIN"))
                                                                 : 100 + static_cast<int>(getpid() % 100));
+  const std::string merged_path = o.out + "/episodes.jsonl";
+  if (!o.resume && std::filesystem::exists(merged_path) && std::filesystem::file_size(merged_path) > 0)
+    throw std::invalid_argument(o.out + " already has episodes: pass --resume to continue that run, or another --out");
   std::filesystem::create_directories(o.out + "/workers");
   std::vector<std::unique_ptr<ChildProcess>> workers;
   for (int i = 0; i < o.workers; ++i) {
@@ -428,10 +445,14 @@ void run_eval_workers(const EvalOptions& o) {
     if (w->exit_description() != "exited with status 0")
       throw std::runtime_error("a worker " + w->exit_description() + " (log: " + w->log_path() +
                                "); its finished episodes are kept: run again with --resume");
+  // One record per (task, arm, seed): a resumed run with another worker count may have run an
+  // episode in two workers' folders; the first on record wins.
   std::vector<EpisodeRecord> records;
-  std::ofstream merged(o.out + "/episodes.jsonl", std::ios::trunc);
+  std::set<std::tuple<std::string, std::string, uint64_t>> seen;
+  std::ofstream merged(merged_path, std::ios::trunc);
   for (int i = 0; i < o.workers; ++i)
     for (auto& r : read_episode_records(o.out + "/workers/" + std::to_string(i) + "/episodes.jsonl")) {
+      if (!seen.insert({r.task, r.arm, r.seed}).second) continue;
       merged << r.to_json().dump() << "\n";
       records.push_back(std::move(r));
     }
@@ -445,8 +466,10 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--weights", o.weights, "--policy vla: base weights")->capture_default_str();
   cmd->add_option("--temperature", o.temperature, "--policy vla: sampling temperature")->capture_default_str();
   cmd->add_flag("--greedy", o.greedy, "--policy vla: argmax actions instead of sampling");
-  cmd->add_option("--estimator", o.estimator, "--arms ttvla: progress estimator of the reward service; external: start none and wait for your own (docs/PROGRESS.md)")
-      ->check(CLI::IsMember({"oracle", "external"}))->capture_default_str();
+  cmd->add_option("--estimator", o.estimator, "--arms ttvla: progress estimator of the reward service (learned: pixels and instruction; oracle: sim state); external: start none and wait for your own (docs/PROGRESS.md)")
+      ->check(CLI::IsMember({"learned", "oracle", "external"}))->capture_default_str();
+  cmd->add_option("--progress-weights", o.progress_weights, "--estimator learned: the estimator's weights")
+      ->capture_default_str();
   cmd->add_option("--lr", o.lr, "--arms ttvla: the learner's AdamW learning rate")
       ->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--advantage", o.advantage, "--arms ttvla: the learner's advantage, progress (r_t) or gae")
@@ -473,9 +496,16 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--shard", shard, "I/N: run only the episodes whose index is I modulo N (what --workers gives each worker)")
       ->each([&o](const std::string& text) {
         const size_t slash = text.find('/');
-        if (slash == std::string::npos) throw CLI::ValidationError("--shard", "expected I/N, got '" + text + "'");
-        o.shard_index = std::stoi(text.substr(0, slash));
-        o.shard_count = std::stoi(text.substr(slash + 1));
+        if (slash == std::string::npos || text.find('/', slash + 1) != std::string::npos)
+          throw CLI::ValidationError("--shard", "expected I/N, got '" + text + "'");
+        try {
+          size_t used_i = 0, used_n = 0;
+          o.shard_index = std::stoi(text.substr(0, slash), &used_i);
+          o.shard_count = std::stoi(text.substr(slash + 1), &used_n);
+          if (used_i != slash || used_n != text.size() - slash - 1) throw std::invalid_argument("trailing characters");
+        } catch (const std::exception&) {
+          throw CLI::ValidationError("--shard", "expected two integers I/N, got '" + text + "'");
+        }
         if (o.shard_count < 1 || o.shard_index < 0 || o.shard_index >= o.shard_count)
           throw CLI::ValidationError("--shard", "expected 0 <= I < N, got '" + text + "'");
       });
@@ -487,18 +517,21 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
 
 }  // namespace
 
+// The eval and up commands: one worker group here, or --workers N of them as child processes.
+void run_eval_command(const EvalOptions& o) {
+  install_shutdown_handlers();
+  if (o.workers > 1)
+    run_eval_workers(o);
+  else
+    run_eval(o);
+}
+
 void add_eval_command(CLI::App& app) {
   auto opts = std::make_shared<EvalOptions>();
   CLI::App* cmd = app.add_subcommand("eval", "run a suite through DDS and write DIR/results.json");
   add_eval_options(cmd, *opts);
   cmd->add_option("--out", opts->out, "output folder")->required();
-  cmd->callback([opts] {
-    install_shutdown_handlers();
-    if (opts->workers > 1)
-      run_eval_workers(*opts);
-    else
-      run_eval(*opts);
-  });
+  cmd->callback([opts] { run_eval_command(*opts); });
 }
 
 void add_up_command(CLI::App& app) {
@@ -511,10 +544,7 @@ void add_up_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("up", "the main job: the four services on this host, baseline and TT-VLA on the unseen suite");
   add_eval_options(cmd, *opts);
   cmd->add_option("--out", opts->out, "output folder")->capture_default_str();
-  cmd->callback([opts] {
-    install_shutdown_handlers();
-    run_eval(*opts);
-  });
+  cmd->callback([opts] { run_eval_command(*opts); });
 }
 
 }  // namespace ttvla::cli

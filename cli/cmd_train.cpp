@@ -265,6 +265,7 @@ void add_train_command(CLI::App& app, int argc, char** argv) {
   std::string command_line = "ttvla";
   for (int i = 1; i < argc; ++i) command_line += std::string(" ") + argv[i];
   cmd->callback([o, command_line] { run_train_policy(*o, command_line); });
+  add_train_progress_command(*train, command_line);
 }
 
 }  // namespace ttvla::cli

@@ -33,9 +33,11 @@ void add_verify_reference_command(CLI::App& app);
 // record, replay, topic, mcap
 void add_record_commands(CLI::App& app);
 void add_train_command(CLI::App& app, int argc, char** argv);
+// `ttvla train progress` (cli/cmd_train_progress.cpp), under `train`.
+void add_train_progress_command(CLI::App& train, const std::string& command_line);
 void run_bench_policy(const std::string& json_path, int iterations);
 void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights,
-                    bool secure);
+                    const std::string& progress_weights, bool secure);
 void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights);
 
 // The q-quantile (0..1) of `v` with linear interpolation; 0 for an empty vector.

@@ -12,8 +12,6 @@
 namespace ttvla::policy {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
 std::vector<ActionTokenizer::Action> labels_of(const BcData& data, const std::vector<size_t>& indices) {
   std::vector<ActionTokenizer::Action> out;
   out.reserve(indices.size());
@@ -124,11 +122,7 @@ void BcTrainer::rebuild_params() {
 }
 
 float BcTrainer::current_lr() const {
-  const float lr = config_.lr;
-  if (step_ < config_.warmup_steps) return lr * float(step_ + 1) / float(config_.warmup_steps);
-  const double progress = double(step_ - config_.warmup_steps) / std::max(1, total_steps_ - config_.warmup_steps);
-  const double cosine = 0.5 * (1.0 + std::cos(kPi * std::min(1.0, progress)));
-  return lr * float(config_.min_lr_fraction + (1.0 - config_.min_lr_fraction) * cosine);
+  return warmup_cosine_lr(step_, total_steps_, config_.warmup_steps, config_.lr, config_.min_lr_fraction);
 }
 
 void BcTrainer::order_for_epoch(int epoch) {

@@ -101,4 +101,11 @@ float clip_grad_norm(const std::vector<ParamRef>& params, float max_norm) {
   return total_norm;
 }
 
+float warmup_cosine_lr(int step, int total_steps, int warmup_steps, float lr, float min_lr_fraction) {
+  if (step < warmup_steps) return lr * float(step + 1) / float(warmup_steps);
+  const double progress = double(step - warmup_steps) / std::max(1, total_steps - warmup_steps);
+  const double cosine = 0.5 * (1.0 + std::cos(3.14159265358979323846 * std::min(1.0, progress)));
+  return lr * float(min_lr_fraction + (1.0 - min_lr_fraction) * cosine);
+}
+
 }  // namespace ttvla::policy

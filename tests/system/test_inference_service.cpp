@@ -56,16 +56,7 @@ class InferenceServiceTest : public ::testing::Test {
 };
 
 msg::Observation observation(uint64_t episode, uint32_t step, int w = kW, int h = kH) {
-  msg::Observation o = ttvla::dds::make_sample<msg::Observation>();
-  o.episode_id(episode);
-  o.step(step);
-  o.instruction("put the carrot on the plate");
-  o.width(w);
-  o.height(h);
-  o.pixels().resize(static_cast<size_t>(w) * h * 3);
-  for (size_t i = 0; i < o.pixels().size(); ++i) o.pixels()[i] = static_cast<uint8_t>((i * 37 + step) % 251);
-  o.proprio() = {0.1f, 0.0f, 0.2f, 1.0f, 0.0f, 0.0f, 0.0f, 0.04f};
-  return o;
+  return ttvla::testing::observation(episode, step, w, h);
 }
 
 msg::EpisodeCommand start(uint64_t episode, uint64_t seed) {

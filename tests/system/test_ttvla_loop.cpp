@@ -144,3 +144,52 @@ TEST_F(TtvlaLoop, AnyProcessPublishingProgressReplacesTheRewardService) {
   ASSERT_TRUE(progress.take(p, 5s));
   EXPECT_EQ(p.estimator().to_string(), "opencv-motion");
 }
+
+// The learned estimator (shipped weights) as the reward service: one progress per frame, said to
+// be "learned", in [0, 1], equal for two episodes of one seed; a late observation of an ended
+// episode is rejected with a reason and the service keeps scoring.
+TEST_F(TtvlaLoop, LearnedEstimatorScoresEachFrameOnceAndRepeats) {
+  using ttvla::testing::Service;
+  Service sim("ttvla-sim", {}, (dir_ / "sim.log").string());
+  Service inference("ttvla-inference", {"--weights", weights_, "--lora-rank", "4"}, (dir_ / "inference.log").string());
+  Service reward("ttvla-reward", {"--estimator", "learned"}, (dir_ / "reward.log").string());
+  ttvla::dds::Participant participant({.name = "test-eval"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::Action> actions(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ttvla::dds::Reader<msg::Progress> progress(participant);
+  ttvla::dds::Writer<msg::Observation> late(participant);
+  ASSERT_TRUE(commands.wait_for_matched(2, 30s));
+  ASSERT_TRUE(progress.wait_for_matched(1, 30s)) << reward.log();
+  ASSERT_TRUE(reward.wait_for_log("estimator learned", 60s)) << reward.log();
+  const uint32_t horizon = 9;
+  run_episode(commands, actions, statuses, 30, 1, horizon, /*warm_up=*/true);
+  auto scores = [&](uint64_t id) {
+    std::vector<float> p(horizon + 1, -1.0f);
+    msg::Progress m;
+    const auto deadline = std::chrono::steady_clock::now() + 10s;
+    while (std::count(p.begin(), p.end(), -1.0f) > 0 && std::chrono::steady_clock::now() < deadline) {
+      if (!progress.take(m, 100ms) || m.episode_id() != id || m.step() > horizon) continue;
+      EXPECT_EQ(m.estimator().to_string(), "learned");
+      EXPECT_EQ(p[m.step()], -1.0f) << "step " << m.step() << " scored twice";
+      p[m.step()] = m.progress();
+    }
+    return p;
+  };
+  scores(30);
+  ASSERT_TRUE(run_episode(commands, actions, statuses, 31, 5, horizon).finished);
+  const std::vector<float> first = scores(31);
+  ASSERT_TRUE(run_episode(commands, actions, statuses, 32, 5, horizon).finished);
+  const std::vector<float> second = scores(32);
+  for (uint32_t t = 0; t <= horizon; ++t) {
+    EXPECT_GE(first[t], 0.0f) << "no progress for step " << t << "\n" << reward.log();
+    EXPECT_LE(first[t], 1.0f);
+  }
+  EXPECT_EQ(first, second) << "one seed, two episodes: the learned progress differs";
+
+  msg::Observation o = ttvla::testing::observation(31, 3, 640, 480);
+  ASSERT_TRUE(late.write(o));
+  EXPECT_TRUE(reward.wait_for_log("its episode has ended", 10s)) << reward.log();
+  ASSERT_TRUE(run_episode(commands, actions, statuses, 33, 6, horizon).finished);
+  EXPECT_GE(scores(33)[horizon], 0.0f) << "the service stopped scoring\n" << reward.log();
+}

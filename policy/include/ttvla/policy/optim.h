@@ -50,6 +50,10 @@ class AdamW {
   int t_ = 0;
 };
 
+// Linear warm-up over `warmup_steps` to `lr`, then cosine decay to lr * min_lr_fraction at
+// `total_steps` (the schedule of both trainers).
+float warmup_cosine_lr(int step, int total_steps, int warmup_steps, float lr, float min_lr_fraction);
+
 // Scales all gradients so that their global L2 norm is at most max_norm; returns the norm
 // before clipping (torch: clip_coef = max_norm / (norm + 1e-6), applied when < 1).
 float clip_grad_norm(const std::vector<ParamRef>& params, float max_norm);
