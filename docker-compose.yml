@@ -45,7 +45,7 @@ services:
 
   reward:
     <<: *service
-    command: ["ttvla-reward", "--estimator", "oracle"]
+    command: ["ttvla-reward", "--estimator", "learned"]
 
   learner:
     <<: *service

@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -416,6 +417,23 @@ void run_eval_workers(const EvalOptions& o) {
   if (!o.resume && std::filesystem::exists(merged_path) && std::filesystem::file_size(merged_path) > 0)
     throw std::invalid_argument(o.out + " already has episodes: pass --resume to continue that run, or another --out");
   std::filesystem::create_directories(o.out + "/workers");
+  auto worker_log = [&](int i) { return o.out + "/workers/" + std::to_string(i) + "/episodes.jsonl"; };
+  if (o.resume) {
+    // Records already merged (or placed there by hand, such as a baseline arm run elsewhere on the
+    // same seeds) go to the worker whose share they are, so that no worker runs them again.
+    std::vector<std::set<std::tuple<std::string, std::string, uint64_t>>> have(o.workers);
+    for (int i = 0; i < o.workers; ++i)
+      for (const auto& r : read_episode_records(worker_log(i))) have[i].insert({r.task, r.arm, r.seed});
+    for (const auto& r : read_episode_records(merged_path)) {
+      const auto task = std::find(tasks.begin(), tasks.end(), r.task);
+      if (task == tasks.end() || r.seed < o.seed || r.seed >= o.seed + static_cast<uint64_t>(o.trials)) continue;
+      const size_t index = static_cast<size_t>(task - tasks.begin()) * o.trials + (r.seed - o.seed);
+      const int i = static_cast<int>(index % static_cast<size_t>(o.workers));
+      if (!have[i].insert({r.task, r.arm, r.seed}).second) continue;
+      std::filesystem::create_directories(o.out + "/workers/" + std::to_string(i));
+      std::ofstream(worker_log(i), std::ios::app) << r.to_json().dump() << "\n";
+    }
+  }
   std::vector<std::unique_ptr<ChildProcess>> workers;
   for (int i = 0; i < o.workers; ++i) {
     std::vector<std::string> args = to_args(o);
@@ -429,7 +447,7 @@ void run_eval_workers(const EvalOptions& o) {
   auto finished_episodes = [&] {
     int n = 0;
     for (int i = 0; i < o.workers; ++i) {
-      std::ifstream in(o.out + "/workers/" + std::to_string(i) + "/episodes.jsonl");
+      std::ifstream in(worker_log(i));
       for (std::string line; std::getline(in, line);) ++n;
     }
     return n;
@@ -451,7 +469,7 @@ void run_eval_workers(const EvalOptions& o) {
   std::set<std::tuple<std::string, std::string, uint64_t>> seen;
   std::ofstream merged(merged_path, std::ios::trunc);
   for (int i = 0; i < o.workers; ++i)
-    for (auto& r : read_episode_records(o.out + "/workers/" + std::to_string(i) + "/episodes.jsonl")) {
+    for (auto& r : read_episode_records(worker_log(i))) {
       if (!seen.insert({r.task, r.arm, r.seed}).second) continue;
       merged << r.to_json().dump() << "\n";
       records.push_back(std::move(r));

@@ -24,7 +24,7 @@ done
 
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-eval_args=(eval --policy vla --arms ttvla --suite training --trials 2 --horizon 16 --seed 0 --out "$work/eval")
+eval_args=(eval --policy vla --arms ttvla --estimator oracle --suite training --trials 2 --horizon 16 --seed 0 --out "$work/eval")
 "$B/ttvla" record --out "$work/loop.mcap" --no-images --zstd-level 19 -- "$B/ttvla" "${eval_args[@]}"
 "$B/ttvla" mcap verify "$work/loop.mcap"
 # Complete: every observation has its sim state and progress (a sample the recorder missed when

@@ -103,7 +103,7 @@ class Replay : public ::testing::Test {
 };
 
 TEST_F(Replay, RewardServiceGivesTheRecordedProgress) {
-  const std::string out = replay_into("ttvla-reward", {"sim_state"});
+  const std::string out = replay_into("ttvla-reward", {"sim_state"}, {"--estimator", "oracle"});
   expect_same(out, "progress", {});  // the oracle is a copy of the sim's staged progress: exact anywhere
 }
 
