@@ -154,5 +154,21 @@ TEST(Eval, WorkersShareTheEpisodesAndTheirResultsAreMerged) {
     domains.insert(std::atoi(log.c_str() + at + 16));
   }
   EXPECT_EQ(domains.size(), 2u) << "each worker group on its own domain";
+
+  // Without --resume a finished folder is refused; with it, the merged records reach the worker
+  // whose share they are (here the workers' folders are gone), so nothing runs again.
+  EXPECT_NE(std::system(cmd.c_str()), 0);
+  std::filesystem::remove_all(out + "/workers");
+  const std::string resume = std::string(TTVLA_BINARY_DIR) +
+                             "/bin/ttvla eval --policy expert --suite training --trials 4 --seed 10 --horizon 60 "
+                             "--workers 2 --resume --out " + out + " > " + out + ".resume.log 2>&1";
+  ASSERT_EQ(std::system(resume.c_str()), 0) << "see " << out << ".resume.log";
+  for (int worker = 0; worker < 2; ++worker) {
+    std::ifstream sim_log(out + "/workers/" + std::to_string(worker) + "/logs/ttvla-sim.log");
+    const std::string log(std::istreambuf_iterator<char>(sim_log), {});
+    EXPECT_EQ(log.find(": task training seed"), std::string::npos) << "worker " << worker << " ran an episode again:\n" << log;
+  }
+  std::ifstream again(out + "/results.json");
+  EXPECT_EQ(nlohmann::json::parse(again)["tasks"][0]["seeds"], (std::vector<int>{10, 11, 12, 13}));
   std::filesystem::remove_all(out);
 }
