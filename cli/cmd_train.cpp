@@ -4,6 +4,7 @@
 // command and summary in the metadata), OUT.log.csv (loss curve), OUT.loss.png and OUT.train.json.
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -12,6 +13,7 @@
 #include <stdexcept>
 
 #include "commands.h"
+#include "demo_data.h"
 #include "plot.h"
 #include "ttvla/common/shutdown.h"
 #include "ttvla/policy/bc.h"
@@ -42,45 +44,24 @@ policy::BcData load_demos(const std::vector<std::string>& dirs, bool successful_
                           int* episodes_out, size_t* idle_dropped) {
   policy::BcData data;
   int episode_index = 0;
-  for (const auto& dir : dirs) {
-    uint32_t fw = 0, fh = 0;
-    const auto infos = sim::read_demo_manifest(dir, &fw, &fh);
-    if (data.frame_w == 0) data.frame_w = static_cast<int>(fw), data.frame_h = static_cast<int>(fh);
-    if (int(fw) != data.frame_w || int(fh) != data.frame_h)
-      throw std::invalid_argument("--data '" + dir + "': frames are " + std::to_string(fw) + "x" + std::to_string(fh) +
-                                  ", the other datasets' are " + std::to_string(data.frame_w) + "x" +
-                                  std::to_string(data.frame_h));
-    ProgressBar bar("episodes of " + dir, static_cast<int>(infos.size()));
-    int done = 0;
-    for (const auto& info : infos) {
-      bar.update(done++);
-      if (successful_only && !info.success) continue;
-      const sim::DemoEpisode ep = sim::read_demo_episode(dir + "/" + info.file);
-      int32_t instruction = -1;
-      for (size_t k = 0; k < data.instructions.size(); ++k)
-        if (data.instructions[k] == ep.instruction) instruction = static_cast<int32_t>(k);
-      if (instruction < 0) {
-        instruction = static_cast<int32_t>(data.instructions.size());
-        data.instructions.push_back(ep.instruction);
-      }
-      int idle = 0;
-      for (const auto& s : ep.steps) {
-        if (s.expert_phase == kExpertPhaseDone && max_idle_steps >= 0 && ++idle > max_idle_steps) {
-          ++*idle_dropped;
-          continue;
+  for_each_demo_episode(
+      dirs, max_idle_steps, &data.frame_w, &data.frame_h, &data.instructions, idle_dropped,
+      [&](const sim::DemoEpisodeInfo& info) { return !successful_only || info.success; },
+      [&](const DemoVisit& v) {
+        for (size_t t = 0; t < v.episode.steps.size(); ++t) {
+          if (!v.keep[t]) continue;
+          const sim::DemoStep& s = v.episode.steps[t];
+          data.frames.insert(data.frames.end(), s.rgb.begin(), s.rgb.end());
+          data.proprio.push_back(s.proprio);
+          data.labels.push_back(s.expert_action);
+          data.object_offset_m.push_back({s.object_position_m[0] - s.proprio[0],
+                                          s.object_position_m[1] - s.proprio[1],
+                                          s.object_position_m[2] - s.proprio[2]});
+          data.instruction.push_back(v.instruction);
+          data.episode.push_back(episode_index);
         }
-        data.frames.insert(data.frames.end(), s.rgb.begin(), s.rgb.end());
-        data.proprio.push_back(s.proprio);
-        data.labels.push_back(s.expert_action);
-        data.object_offset_m.push_back({s.object_position_m[0] - s.proprio[0], s.object_position_m[1] - s.proprio[1],
-                                        s.object_position_m[2] - s.proprio[2]});
-        data.instruction.push_back(instruction);
-        data.episode.push_back(episode_index);
-      }
-      ++episode_index;
-    }
-    bar.update(done);
-  }
+        ++episode_index;
+      });
   *episodes_out = episode_index;
   return data;
 }
@@ -236,6 +217,41 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
 }
 
 }  // namespace
+
+void for_each_demo_episode(const std::vector<std::string>& dirs, int max_idle_steps, int* frame_w, int* frame_h,
+                           std::vector<std::string>* instructions, size_t* idle_dropped,
+                           const std::function<bool(const sim::DemoEpisodeInfo&)>& wanted,
+                           const std::function<void(const DemoVisit&)>& visit) {
+  for (const auto& dir : dirs) {
+    uint32_t fw = 0, fh = 0;
+    const auto infos = sim::read_demo_manifest(dir, &fw, &fh);
+    if (*frame_w == 0) *frame_w = static_cast<int>(fw), *frame_h = static_cast<int>(fh);
+    if (int(fw) != *frame_w || int(fh) != *frame_h)
+      throw std::invalid_argument("--data '" + dir + "': frames are " + std::to_string(fw) + "x" + std::to_string(fh) +
+                                  ", the other datasets' are " + std::to_string(*frame_w) + "x" +
+                                  std::to_string(*frame_h));
+    ProgressBar bar("episodes of " + dir, static_cast<int>(infos.size()));
+    int done = 0;
+    for (const auto& info : infos) {
+      bar.update(done++);
+      if (!wanted(info)) continue;
+      const std::string path = dir + "/" + info.file;
+      const sim::DemoEpisode ep = sim::read_demo_episode(path);
+      const auto known = std::find(instructions->begin(), instructions->end(), ep.instruction);
+      const int32_t instruction = static_cast<int32_t>(known - instructions->begin());
+      if (known == instructions->end()) instructions->push_back(ep.instruction);
+      std::vector<bool> keep(ep.steps.size(), true);
+      int idle = 0;
+      for (size_t t = 0; t < ep.steps.size(); ++t)
+        if (ep.steps[t].expert_phase == kExpertPhaseDone && max_idle_steps >= 0 && ++idle > max_idle_steps) {
+          keep[t] = false;
+          ++*idle_dropped;
+        }
+      visit({ep, path, instruction, std::move(keep)});
+    }
+    bar.update(done);
+  }
+}
 
 void add_train_command(CLI::App& app, int argc, char** argv) {
   CLI::App* train = app.add_subcommand("train", "train the shipped models from demonstrations");

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "commands.h"
+#include "demo_data.h"
 #include "plot.h"
 #include "ttvla/common/shutdown.h"
 #include "ttvla/progress/trainer.h"
@@ -27,56 +28,30 @@ struct TrainProgressOptions {
   int log_every = 25;
 };
 
-constexpr uint8_t kExpertPhaseDone = 8;  // cli/cmd_collect.cpp kPhaseNames
-
 progress::ProgressData load(const std::vector<std::string>& dirs, int max_idle_steps, size_t* idle_dropped) {
   progress::ProgressData data;
-  for (const auto& dir : dirs) {
-    uint32_t fw = 0, fh = 0;
-    const auto infos = sim::read_demo_manifest(dir, &fw, &fh);
-    if (data.frame_w == 0) data.frame_w = static_cast<int>(fw), data.frame_h = static_cast<int>(fh);
-    if (int(fw) != data.frame_w || int(fh) != data.frame_h)
-      throw std::invalid_argument("--data '" + dir + "': frames are " + std::to_string(fw) + "x" + std::to_string(fh) +
-                                  ", the other datasets' are " + std::to_string(data.frame_w) + "x" +
-                                  std::to_string(data.frame_h));
-    ProgressBar bar("episodes of " + dir, static_cast<int>(infos.size()));
-    int done = 0;
-    for (const auto& info : infos) {
-      bar.update(done++);
-      const std::string path = dir + "/" + info.file;
-      const sim::DemoEpisode ep = sim::read_demo_episode(path);
-      if (!ep.has_progress)
-        throw std::invalid_argument("--data: " + path + " has no progress labels (a version 1 file; collect it again)");
-      int32_t instruction = -1;
-      for (size_t k = 0; k < data.instructions.size(); ++k)
-        if (data.instructions[k] == ep.instruction) instruction = static_cast<int32_t>(k);
-      if (instruction < 0) {
-        instruction = static_cast<int32_t>(data.instructions.size());
-        data.instructions.push_back(ep.instruction);
-      }
-      const int32_t e = static_cast<int32_t>(data.episodes());
-      data.episode_first.push_back(data.size());
-      data.instruction.push_back(instruction);
-      int idle = 0;
-      for (const auto& s : ep.steps) {
-        if (s.expert_phase == kExpertPhaseDone && max_idle_steps >= 0 && ++idle > max_idle_steps) {
-          ++*idle_dropped;
-          continue;
+  for_each_demo_episode(
+      dirs, max_idle_steps, &data.frame_w, &data.frame_h, &data.instructions, idle_dropped,
+      [](const sim::DemoEpisodeInfo&) { return true; },
+      [&](const DemoVisit& v) {
+        if (!v.episode.has_progress)
+          throw std::invalid_argument("--data: " + v.path + " has no progress labels (a version 1 file; collect it again)");
+        const int32_t e = static_cast<int32_t>(data.episodes());
+        const size_t first = data.size();
+        for (size_t t = 0; t < v.episode.steps.size(); ++t) {
+          if (!v.keep[t]) continue;
+          const sim::DemoStep& s = v.episode.steps[t];
+          if (!std::isfinite(s.progress) || s.progress < 0 || s.progress > 1)
+            throw std::invalid_argument("--data: " + v.path + ": step " + std::to_string(t) + ": progress label " +
+                                        std::to_string(s.progress) + " outside [0, 1]");
+          data.frames.insert(data.frames.end(), s.rgb.begin(), s.rgb.end());
+          data.labels.push_back(s.progress);
+          data.episode.push_back(e);
         }
-        if (!std::isfinite(s.progress) || s.progress < 0 || s.progress > 1)
-          throw std::invalid_argument("--data: " + path + ": progress label " + std::to_string(s.progress) +
-                                      " outside [0, 1]");
-        data.frames.insert(data.frames.end(), s.rgb.begin(), s.rgb.end());
-        data.labels.push_back(s.progress);
-        data.episode.push_back(e);
-      }
-      if (data.size() == data.episode_first.back()) {  // an empty episode: drop it again
-        data.episode_first.pop_back();
-        data.instruction.pop_back();
-      }
-    }
-    bar.update(done);
-  }
+        if (data.size() == first) return;  // nothing kept of it
+        data.episode_first.push_back(first);
+        data.instruction.push_back(v.instruction);
+      });
   return data;
 }
 

@@ -48,7 +48,7 @@ def table1(out):
         lines.append(f"\n**{group}**\n")
         lines.append("| arm | " + " | ".join(tasks) + " | avg |")
         lines.append("|---|" + "---|" * (len(tasks) + 1))
-        avgs = {}
+        avgs, per_task = {}, {}
         for label, run, arm in rows:
             r = rates(runs[run])
             cells, vals = [], []
@@ -56,12 +56,13 @@ def table1(out):
                 s, n = r.get((t, arm), (0, 0))
                 vals.append(s / n if n else 0.0)
                 cells.append(pct(s / n) if n else "-")
-            avgs[label] = sum(vals) / len(vals)
+            avgs[label], per_task[label] = sum(vals) / len(vals), vals
             lines.append(f"| {label} | " + " | ".join(cells) + f" | {pct(avgs[label])} |")
         for label, run, arm in rows[1:]:
             d = avgs[label] - avgs["baseline"]
             rel = f"{100 * d / avgs['baseline']:+.0f}%" if avgs["baseline"] > 0 else "n/a"
-            lines.append(f"| delta {label} | " + " | ".join("" for _ in tasks) + f" | {100 * d:+.1f} ({rel}) |")
+            deltas = [f"{100 * (a - b):+.1f}" for a, b in zip(per_task[label], per_task["baseline"])]
+            lines.append(f"| delta {label} | " + " | ".join(deltas) + f" | {100 * d:+.1f} ({rel}) |")
     lines.append("")
     lines.append("| estimator | pairs | only baseline | only TT-VLA | delta (points, 95% CI) | McNemar p |")
     lines.append("|---|---|---|---|---|---|")

@@ -29,13 +29,7 @@ std::string ProgressNetConfig::to_json() const {
                         {"channels", channels},
                         {"embed_dim", embed_dim},
                         {"hidden", hidden},
-                        {"keypoint_temperature", keypoint_temperature},
-                        {"tokenizer",
-                         {{"buckets", tokenizer.buckets},
-                          {"min_ngram", tokenizer.min_ngram},
-                          {"max_ngram", tokenizer.max_ngram},
-                          {"max_tokens", tokenizer.max_tokens},
-                          {"seed", tokenizer.seed}}}}
+                        {"keypoint_temperature", keypoint_temperature}}
       .dump();
 }
 
@@ -51,21 +45,12 @@ ProgressNetConfig ProgressNetConfig::from_json(const std::string& json, const st
     c.embed_dim = j.at("embed_dim").get<int>();
     c.hidden = j.at("hidden").get<int>();
     c.keypoint_temperature = j.at("keypoint_temperature").get<float>();
-    const auto& t = j.at("tokenizer");
-    c.tokenizer.buckets = t.at("buckets").get<int>();
-    c.tokenizer.min_ngram = t.at("min_ngram").get<int>();
-    c.tokenizer.max_ngram = t.at("max_ngram").get<int>();
-    c.tokenizer.max_tokens = t.at("max_tokens").get<int>();
-    c.tokenizer.seed = t.at("seed").get<uint64_t>();
-    if (c.image_w < 16 || c.image_h < 16 || c.embed_dim < 1 || c.hidden < 1 || c.tokenizer.buckets < 1 ||
-        !(c.keypoint_temperature > 0))
+    if (c.image_w < 16 || c.image_h < 16 || c.embed_dim < 1 || c.hidden < 1 || !(c.keypoint_temperature > 0))
       throw std::invalid_argument("sizes out of range");
     for (int ch : c.channels)
       if (ch < 1 || ch > 512) throw std::invalid_argument("channel count out of range");
     return c;
-  } catch (const std::invalid_argument& e) {
-    throw std::invalid_argument(source + ": architecture: " + e.what());
-  } catch (const std::exception& e) {
+  } catch (const std::exception& e) {  // JSON errors and the range checks above
     throw std::invalid_argument(source + ": architecture: " + e.what());
   }
 }
@@ -312,13 +297,13 @@ ProgressNet ProgressNet::from_safetensors(const Safetensors& st, const std::stri
   if (format != kFormat)
     throw std::invalid_argument(source + ": format '" + format + "', expected " + kFormat +
                                 " (is this a policy's weights file?)");
-  ProgressNet net(ProgressNetConfig::from_json(policy::metadata(st, "architecture", source), source));
-  net.tokenizer = policy::InstructionTokenizer::from_json(policy::metadata(st, "vocabulary", source), source);
-  const auto& a = net.tokenizer.config();
-  const auto& b = net.config_.tokenizer;
-  if (a.buckets != b.buckets || a.min_ngram != b.min_ngram || a.max_ngram != b.max_ngram ||
-      a.max_tokens != b.max_tokens || a.seed != b.seed)
-    throw std::invalid_argument(source + ": vocabulary and architecture disagree on the tokenizer");
+  // The vocabulary carries the tokenizer's configuration; the architecture the rest.
+  policy::InstructionTokenizer tokenizer =
+      policy::InstructionTokenizer::from_json(policy::metadata(st, "vocabulary", source), source);
+  ProgressNetConfig config = ProgressNetConfig::from_json(policy::metadata(st, "architecture", source), source);
+  config.tokenizer = tokenizer.config();
+  ProgressNet net(config);
+  net.tokenizer = std::move(tokenizer);
   auto get = [&](LoraLinear& l) {
     policy::copy_into(policy::expect_tensor(st, l.name() + ".weight", {l.W.rows(), l.W.cols()}, source), l.W.data());
     policy::copy_into(policy::expect_tensor(st, l.name() + ".bias", {l.b.size()}, source), l.b.data());

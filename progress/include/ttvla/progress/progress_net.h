@@ -40,7 +40,7 @@ struct ProgressNetConfig {
   int embed_dim = 32;
   int hidden = 128;
   float keypoint_temperature = 1.0f;
-  policy::InstructionTokenizerConfig tokenizer;
+  policy::InstructionTokenizerConfig tokenizer;  // stored with the vocabulary, not in to_json()
 
   std::string to_json() const;
   static ProgressNetConfig from_json(const std::string& json, const std::string& source);
