@@ -490,8 +490,10 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
       ->capture_default_str();
   cmd->add_option("--lr", o.lr, "--arms ttvla: the learner's AdamW learning rate")
       ->check(CLI::PositiveNumber)->capture_default_str();
-  cmd->add_option("--advantage", o.advantage, "--arms ttvla: the learner's advantage, progress (r_t) or gae")
-      ->check(CLI::IsMember({"progress", "gae"}))->capture_default_str();
+  cmd->add_option("--advantage", o.advantage,
+                  "--arms ttvla: the learner's advantage, progress (r_t) or gae; ttrl: the TTRL baseline instead of "
+                  "TT-VLA (majority-vote pseudo-labels; use --update-interval 1)")
+      ->check(CLI::IsMember({"progress", "gae", "ttrl"}))->capture_default_str();
   cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();

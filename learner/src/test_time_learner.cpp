@@ -1,6 +1,10 @@
 // TestTimeLearner: see test_time_learner.h.
 #include "ttvla/learner/test_time_learner.h"
 
+#include <algorithm>
+#include <array>
+#include <cassert>
+#include <cmath>
 #include <stdexcept>
 
 namespace ttvla::learner {
@@ -21,6 +25,8 @@ TestTimeLearner::TestTimeLearner(policy::CompactVla base, const TestTimeLearnerC
       buffer_(config.buffer),
       ppo_model_(model_, config.buffer.capacity),
       updater_(ppo_model_, config.ppo) {
+  if (config.ttrl_candidates < 0 || (config.ttrl_candidates > 0 && config.ppo.advantage != AdvantageMode::progress))
+    throw std::invalid_argument("test-time learner: TTRL needs ttrl_candidates >= 1 and the plain reward advantage");
   base_model_id_ = model_.base_model_id();  // of the base tensors only, as the inference service's
   initial_adapter_ = model_.export_adapter(base_model_id_);
 }
@@ -28,6 +34,7 @@ TestTimeLearner::TestTimeLearner(policy::CompactVla base, const TestTimeLearnerC
 void TestTimeLearner::begin_episode(uint64_t episode_id, uint32_t horizon, bool continual) {
   buffer_.begin_episode(episode_id, horizon);
   ppo_model_.clear();
+  ttrl_rng_ = Rng(config_.lora_seed ^ (episode_id * 0x9e3779b97f4a7c15ULL), 0x771);
   if (continual) return;
   // Same shapes: the LoRA buffers stay in place, so the updater's parameter views stay valid.
   model_.import_adapter(initial_adapter_, "the initial adapter", base_model_id_);
@@ -54,7 +61,15 @@ Verdict TestTimeLearner::add_observation(uint64_t episode_id, uint32_t step, con
 void TestTimeLearner::update(std::vector<AdapterUpdate>& out) {
   while (buffer_.pop_batch(batch_)) {
     AdapterUpdate u;
-    u.stats = updater_.update(batch_);
+    if (config_.ttrl_candidates > 0) {
+      ppo_model_.log_prob(batch_);
+      candidates_ = ttrl_candidates(batch_, ppo_model_.last_log_probs(), config_.ttrl_candidates, ttrl_rng_);
+      const Eigen::VectorXd logp = ppo_model_.log_prob(candidates_);  // the current policy's: ratio 1 at first
+      for (size_t i = 0; i < candidates_.size(); ++i) candidates_[i].logp_old = logp[static_cast<Eigen::Index>(i)];
+      u.stats = updater_.update(candidates_);
+    } else {
+      u.stats = updater_.update(batch_);
+    }
     if (!u.stats.applied) ++updates_undone_;
     u.version = ++version_;
     u.episode_id = batch_.back().episode_id;
@@ -62,6 +77,41 @@ void TestTimeLearner::update(std::vector<AdapterUpdate>& out) {
     u.adapter = model_.export_adapter(base_model_id_);
     out.push_back(std::move(u));
   }
+}
+
+std::vector<Transition> ttrl_candidates(const std::vector<Transition>& batch, const policy::Matrix& log_probs,
+                                        int candidates, Rng& rng) {
+  constexpr int kDims = policy::ActionTokenizer::kDims, kBins = 256;
+  assert(log_probs.rows() == static_cast<Eigen::Index>(batch.size()) && log_probs.cols() == kDims * kBins);
+  std::vector<Transition> out;
+  out.reserve(batch.size() * static_cast<size_t>(candidates));
+  std::vector<std::array<uint8_t, kDims>> drawn(static_cast<size_t>(candidates));
+  for (size_t i = 0; i < batch.size(); ++i) {
+    std::array<uint8_t, kDims> vote{};
+    for (int d = 0; d < kDims; ++d) {
+      std::array<int, kBins> count{};
+      for (int c = 0; c < candidates; ++c) {  // inverse CDF of softmax(logits_d)
+        double u = rng.uniform(), cdf = 0;
+        int k = 0;
+        for (; k < kBins - 1; ++k) {
+          cdf += std::exp(static_cast<double>(log_probs(static_cast<Eigen::Index>(i), d * kBins + k)));
+          if (u < cdf) break;
+        }
+        drawn[static_cast<size_t>(c)][d] = static_cast<uint8_t>(k);
+        ++count[k];
+      }
+      vote[d] = static_cast<uint8_t>(std::max_element(count.begin(), count.end()) - count.begin());
+    }
+    for (int c = 0; c < candidates; ++c) {
+      Transition t = batch[i];
+      t.tokens.assign(drawn[static_cast<size_t>(c)].begin(), drawn[static_cast<size_t>(c)].end());
+      int matches = 0;
+      for (int d = 0; d < kDims; ++d) matches += t.tokens[static_cast<size_t>(d)] == vote[d];
+      t.reward = static_cast<double>(matches) / kDims;
+      out.push_back(std::move(t));
+    }
+  }
+  return out;
 }
 
 }  // namespace ttvla::learner

@@ -197,8 +197,14 @@ int main(int argc, char** argv) {
   app.add_option("--clip-eps", L.ppo.clip_eps, "PPO ratio clip")->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--epochs", L.ppo.epochs, "gradient steps per update")->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--max-grad-norm", L.ppo.max_grad_norm, "global-norm gradient clip (<= 0: none)")->capture_default_str();
-  app.add_option("--advantage", o.advantage, "progress (adv = r_t) or gae")->capture_default_str()
-      ->check(CLI::IsMember({"progress", "gae"}));
+  app.add_option("--advantage", o.advantage,
+                  "progress (adv = r_t), gae, or ttrl (the TTRL baseline: majority-vote pseudo-labels, no progress)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"progress", "gae", "ttrl"}));
+  int ttrl_candidates = 8;
+  app.add_option("--ttrl-candidates", ttrl_candidates, "--advantage ttrl: actions sampled per step for the vote")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 64));
   app.add_option("--gamma", L.ppo.gae.gamma, "GAE discount")->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--lambda", L.ppo.gae.lambda, "GAE lambda")->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--gae-horizon", L.ppo.gae.horizon, "GAE truncation (steps)")->capture_default_str();
@@ -212,6 +218,7 @@ int main(int argc, char** argv) {
     L.buffer.batch_size = static_cast<size_t>(k);
     L.buffer.max_lag = std::max<uint32_t>(16, 2 * k);
     L.ppo.advantage = o.advantage == "gae" ? learner::AdvantageMode::gae : learner::AdvantageMode::progress;
+    if (o.advantage == "ttrl") L.ttrl_candidates = ttrl_candidates;
     L.lora.layers = policy::parse_layer_list(o.lora_layers);
     LearnerService(o, policy::CompactVla::load(o.weights)).run();
   } catch (const std::exception& e) {

@@ -99,3 +99,53 @@ TEST(TestTimeLearner, DataOfOtherEpisodesIsRejectedWithoutRunningTheModel) {
   EXPECT_EQ(learner.add_progress({5, 0, 0.5}), Verdict::accepted);
   EXPECT_EQ(learner.add_progress({5, 0, 0.5}), Verdict::duplicate);
 }
+
+// TTRL's pseudo-labels: candidates come from the policy's distribution, the vote of each
+// dimension is its most drawn token, and a candidate's reward is its share of matching dimensions.
+TEST(Ttrl, CandidatesVoteAndAreRewardedByAgreement) {
+  policy::Matrix log_probs = policy::Matrix::Constant(1, 7 * 256, -1e9f);
+  for (int d = 0; d < 7; ++d) {  // dimension d: token 10 + d with 0.75, token 200 with 0.25
+    log_probs(0, d * 256 + 10 + d) = std::log(0.75f);
+    log_probs(0, d * 256 + 200) = std::log(0.25f);
+  }
+  Transition t;
+  t.episode_id = 3, t.step = 5, t.observation = 11, t.tokens.assign(7, 0), t.reward = 0.9;
+  Rng rng(1);
+  const std::vector<Transition> c = ttrl_candidates({t}, log_probs, 64, rng);
+  ASSERT_EQ(c.size(), 64u);
+  int at_vote = 0;
+  for (const Transition& x : c) {
+    EXPECT_EQ(x.observation, 11u);
+    EXPECT_EQ(x.step, 5u);
+    int matches = 0;
+    for (int d = 0; d < 7; ++d) {
+      EXPECT_TRUE(x.tokens[d] == 10 + d || x.tokens[d] == 200) << int(x.tokens[d]);
+      matches += x.tokens[d] == 10 + d;  // with 64 draws the vote is the 0.75 token
+      at_vote += x.tokens[d] == 10 + d;
+    }
+    EXPECT_DOUBLE_EQ(x.reward, matches / 7.0);
+  }
+  EXPECT_NEAR(at_vote / (64.0 * 7), 0.75, 0.06);
+}
+
+// Driven like TT-VLA but with TTRL's rewards, every step: the progress values play no part, and
+// two learners with the same input still agree bit for bit.
+TEST(Ttrl, LearnerUpdatesEveryStepWithoutProgressAndIsDeterministic) {
+  TestTimeLearnerConfig c = tiny_config();
+  c.buffer.batch_size = 1;
+  c.ttrl_candidates = 8;
+  TestTimeLearner a(tiny_base(), c), b(tiny_base(), c);
+  a.begin_episode(4, 6, false);
+  b.begin_episode(4, 6, false);
+  const auto ua = feed(a, 4, 6), ub = feed(b, 4, 6);
+  ASSERT_EQ(ua.size(), 6u);
+  for (size_t i = 0; i < ua.size(); ++i) {
+    EXPECT_TRUE(ua[i].stats.applied) << ua[i].stats.skipped;
+    EXPECT_EQ(ua[i].stats.advantage.size(), 8);  // one per candidate
+    EXPECT_GE(ua[i].stats.advantage.minCoeff(), 0.0);
+    EXPECT_LE(ua[i].stats.advantage.maxCoeff(), 1.0);
+    for (const auto& [name, t] : ua[i].adapter.tensors) EXPECT_EQ(ub[i].adapter.tensors.at(name).data, t.data) << name;
+  }
+  c.ppo.advantage = AdvantageMode::gae;
+  EXPECT_THROW(TestTimeLearner(tiny_base(), c), std::invalid_argument);
+}

@@ -26,7 +26,19 @@ struct TestTimeLearnerConfig {
   PpoUpdateConfig ppo;            // eps 0.2, one epoch, AdamW lr 1e-4, clip 10
   policy::LoraTargets lora;       // must match the inference service's (fc1, fc2, head; r 32, alpha 16)
   uint64_t lora_seed = 0;         // draws the initial A
+  // The TTRL baseline instead of progress rewards when > 0 (the paper's comparison: 8): per
+  // transition this many candidate actions are sampled from the current policy, the majority
+  // vote of each action dimension is the pseudo-label, and each candidate's reward is the
+  // fraction of its dimensions that match it; PPO then updates on the candidates. Progress
+  // messages are still joined (they make a transition ready) but not used. Run it with K = 1.
+  int ttrl_candidates = 0;
 };
+
+// TTRL's pseudo-labelled batch for `batch` (see TestTimeLearnerConfig::ttrl_candidates), given
+// the policy's per-group log-probabilities at its observations (batch x 7*256). Tokens are drawn
+// from `rng`; ties of the vote go to the lower token. logp_old is left for the caller to fill.
+std::vector<Transition> ttrl_candidates(const std::vector<Transition>& batch, const policy::Matrix& log_probs,
+                                        int candidates, Rng& rng);
 
 struct AdapterUpdate {
   uint32_t version = 0;
@@ -76,7 +88,8 @@ class TestTimeLearner {
   TransitionBuffer buffer_;
   VlaPpoModel ppo_model_;
   PpoUpdater updater_;
-  std::vector<Transition> batch_;
+  std::vector<Transition> batch_, candidates_;
+  Rng ttrl_rng_{0};  // reseeded per episode from lora_seed and the episode id
   uint32_t version_ = 0;
   uint64_t updates_undone_ = 0;
 };

@@ -32,6 +32,9 @@ class VlaPpoModel : public PpoModel {
   // 7 bins each.
   Eigen::VectorXd log_prob(const std::vector<Transition>& batch) override;
   void backward(const Eigen::VectorXd& dloss_dlogp) override;
+  // Per-group log-softmax (batch x 7*256) of the last log_prob() call: the policy's action
+  // distribution at those observations (TTRL samples its candidate actions from it).
+  const policy::Matrix& last_log_probs() const { return ws_.log_probs; }
   std::vector<policy::ParamRef> trainable() override;
 
  private:
