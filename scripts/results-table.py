@@ -2,8 +2,9 @@
 """Markdown tables for docs/RESULTS.md from the runs of scripts/table1.sh.
 
 Table 1: per task, baseline and TT-VLA with the learned and the oracle estimator (success %),
-group averages, deltas and pooled paired statistics (from each run's results.json). Ablations:
-per task and setting, baseline vs TT-VLA successes, discordant pairs and McNemar's exact p.
+group averages, deltas and pooled paired statistics (from each run's results.json). Ablations
+(and the TTRL baseline): per task and setting, baseline vs adapted successes, discordant pairs
+and McNemar's exact p.
 Usage: scripts/results-table.py [OUT]   (default out/table1)
 """
 import json
@@ -82,7 +83,8 @@ def ablations(out):
         os.path.join(out, "learned", "results.json")) else None
     for task in ("robot_pose", "table", "object"):
         settings = [("K = 1", f"{task}-k1"), ("K = 4", f"{task}-k4"), ("K = 8 (Table 1)", None),
-                    ("K = 16", f"{task}-k16"), ("GAE, K = 8", f"{task}-gae")]
+                    ("K = 16", f"{task}-k16"), ("GAE, K = 8", f"{task}-gae"),
+                    ("TTRL baseline (K = 1)", f"{task}-ttrl")]
         for label, folder in settings:
             path = os.path.join(base, folder, "results.json") if folder else None
             res = learned if folder is None else (load(path) if os.path.exists(path) else None)

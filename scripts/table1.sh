@@ -2,7 +2,8 @@
 # Reproduces docs/RESULTS.md's Table 1 and ablations: the 15 unseen tasks, 40 paired trials each
 # (seeds 0..39), baseline vs TT-VLA with the learned and with the oracle progress estimator; then
 # on Robot Pose, Table and Object the update interval K in {1, 4, 16} and GAE at K = 8 (K = 8 with
-# the progress-difference advantage is the learned run's TT-VLA arm). Every run resumes, so the
+# the progress-difference advantage is the learned run's TT-VLA arm), and the TTRL baseline
+# there (majority-vote pseudo-labels, K = 1). Every run resumes, so the
 # script can be stopped and started again; the baseline arm runs once and is copied (same seeds,
 # same episodes: lockstep episodes are deterministic). Usage: scripts/table1.sh [OUT] [WORKERS]
 set -euo pipefail
@@ -36,5 +37,12 @@ for task in robot_pose table object; do
   done
   seed_baseline "$out/ablations/$task-gae" "$task"
   eval_vla --arms baseline,ttvla --estimator learned --suite "$task" --advantage gae --out "$out/ablations/$task-gae"
+done
+# The TTRL baseline on the same tasks: majority-vote pseudo-labels instead of progress, one
+# update per step.
+for task in robot_pose table object; do
+  seed_baseline "$out/ablations/$task-ttrl" "$task"
+  eval_vla --arms baseline,ttvla --estimator learned --suite "$task" --advantage ttrl --update-interval 1 \
+    --out "$out/ablations/$task-ttrl"
 done
 echo "results: $out/{learned,oracle}/results.md, $out/ablations/*/results.md"
