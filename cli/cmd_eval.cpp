@@ -264,8 +264,26 @@ void run_eval(const EvalOptions& o) {
     }
   };
 
-  // --resume: episodes already on record are not run again (matched by task, arm and seed).
-  std::vector<EpisodeRecord> records = o.resume ? read_episode_records(log_path) : std::vector<EpisodeRecord>{};
+  // --resume: finished episodes on record are not run again (matched by task, arm and seed);
+  // those that did not finish (a service kept dying, no final status) are dropped from the
+  // record and run again.
+  std::vector<EpisodeRecord> records;
+  if (o.resume) {
+    size_t unfinished = 0;
+    for (auto& r : read_episode_records(log_path)) {
+      if (r.finished)
+        records.push_back(std::move(r));
+      else
+        ++unfinished;
+    }
+    if (unfinished > 0) {
+      std::ofstream rewritten(log_path + ".tmp", std::ios::trunc);
+      for (const auto& r : records) rewritten << r.to_json().dump() << "\n";
+      rewritten.close();
+      std::filesystem::rename(log_path + ".tmp", log_path);
+      std::fprintf(stderr, "resuming: %zu episodes on record did not finish; they run again\n", unfinished);
+    }
+  }
   auto on_record = [&](const std::string& task, const std::string& arm, uint64_t seed) {
     for (const auto& r : records)
       if (r.task == task && r.arm == arm && r.seed == seed) return true;
@@ -273,7 +291,9 @@ void run_eval(const EvalOptions& o) {
   };
   if (o.resume) std::fprintf(stderr, "resuming: %zu episodes on record in %s\n", records.size(), log_path.c_str());
   std::ofstream episodes_log(log_path, std::ios::app);
-  const int total = (static_cast<int>(tasks.size() * arms.size()) * o.trials + o.shard_count - 1 - o.shard_index) / o.shard_count;
+  // This shard's (task, trial) indices are those equal to shard_index modulo shard_count; every arm runs each.
+  const int total = static_cast<int>(arms.size()) *
+                    ((static_cast<int>(tasks.size()) * o.trials + o.shard_count - 1 - o.shard_index) / o.shard_count);
   ProgressBar bar("episodes", total);
   // Episode ids are unique per run (time-based prefix), so a sim never mistakes a new run's
   // episode for one it already ran.

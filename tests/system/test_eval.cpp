@@ -104,17 +104,27 @@ TEST(Eval, ArmsAreComparedPairedAndResumeSkipsWhatIsOnRecord) {
                            "/bin/ttvla eval --policy vla --arms baseline,ttvla --suite obj_pos --horizon 20 --seed 5 --out " + out;
   ASSERT_EQ(std::system((base + " --trials 1 > " + out + ".log 2>&1").c_str()), 0) << "see " << out << ".log";
   EXPECT_NE(std::system((base + " --trials 2 >> " + out + ".log 2>&1").c_str()), 0) << "an existing run needs --resume";
+  {  // As if the first episode had been disrupted for good: --resume runs it again.
+    std::ifstream in(out + "/episodes.jsonl");
+    std::vector<nlohmann::json> kept;
+    for (std::string line; std::getline(in, line);) kept.push_back(nlohmann::json::parse(line));
+    ASSERT_EQ(kept.size(), 2u);
+    kept[0]["finished"] = false;
+    std::ofstream rewrite(out + "/episodes.jsonl", std::ios::trunc);
+    for (const auto& r : kept) rewrite << r.dump() << "\n";
+  }
   ASSERT_EQ(std::system((base + " --trials 2 --resume >> " + out + ".log 2>&1").c_str()), 0) << "see " << out << ".log";
   std::ifstream records(out + "/episodes.jsonl");
   int lines = 0;
   for (std::string line; std::getline(records, line);) {
     const nlohmann::json r = nlohmann::json::parse(line);
+    EXPECT_TRUE(r["finished"].get<bool>()) << line;
     if (r["arm"] == "ttvla") {
       EXPECT_EQ(r["progress"].size(), 21u) << "one progress per observation, final included";
     }
     ++lines;
   }
-  EXPECT_EQ(lines, 4) << "2 arms x 2 seeds, each run once";
+  EXPECT_EQ(lines, 4) << "2 arms x 2 seeds, each on record once";
   std::ifstream in(out + "/results.json");
   const nlohmann::json j = nlohmann::json::parse(in);
   ASSERT_EQ(j["comparisons"].size(), 2u);  // obj_pos and pooled
