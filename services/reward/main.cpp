@@ -66,6 +66,7 @@ int run_learned(const std::string& weights) {
   int64_t last_step = -1;
   bool in_episode = false;
   std::vector<uint64_t> finished;  // recent episode ids (bounded), to reject their late samples
+  finished.reserve(65);
   auto reject = [&](const std::string& why) {
     ++rejected;
     spdlog::warn("observation (episode {}, step {}) rejected: {}", o.episode_id(), o.step(), why);
