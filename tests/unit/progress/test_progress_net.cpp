@@ -113,6 +113,12 @@ TEST(ProgressEstimator, RejectsBadFramesAndKeepsItsEpisode) {
   estimator.reset("open the drawer");
   const auto frame = random_frame(32, 24, rng);
   const float p0 = estimator.score(frame.data(), 32, 24);
+  const float again = [&] {  // the same frame as the second of the episode, for comparison below
+    ProgressEstimator other(net);
+    other.reset("open the drawer");
+    other.score(frame.data(), 32, 24);
+    return other.score(frame.data(), 32, 24);
+  }();
   try {
     estimator.score(frame.data(), 16, 12);
     FAIL() << "a 16x12 frame was accepted";
@@ -121,8 +127,8 @@ TEST(ProgressEstimator, RejectsBadFramesAndKeepsItsEpisode) {
   }
   EXPECT_THROW(estimator.score(nullptr, 32, 24), std::invalid_argument);
   EXPECT_EQ(estimator.frames_scored(), 1);  // the rejected frames did not count
-  EXPECT_NE(estimator.score(frame.data(), 32, 24), -1.0f);
-  (void)p0;
+  EXPECT_FLOAT_EQ(estimator.score(frame.data(), 32, 24), again) << "the episode's first frame was kept";
+  EXPECT_GE(p0, 0.0f);
 }
 
 TEST(ProgressNet, WeightsRoundTripAndAreValidated) {
