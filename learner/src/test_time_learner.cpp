@@ -64,8 +64,6 @@ void TestTimeLearner::update(std::vector<AdapterUpdate>& out) {
     if (config_.ttrl_candidates > 0) {
       ppo_model_.log_prob(batch_);
       candidates_ = ttrl_candidates(batch_, ppo_model_.last_log_probs(), config_.ttrl_candidates, ttrl_rng_);
-      const Eigen::VectorXd logp = ppo_model_.log_prob(candidates_);  // the current policy's: ratio 1 at first
-      for (size_t i = 0; i < candidates_.size(); ++i) candidates_[i].logp_old = logp[static_cast<Eigen::Index>(i)];
       u.stats = updater_.update(candidates_);
     } else {
       u.stats = updater_.update(batch_);
@@ -106,7 +104,11 @@ std::vector<Transition> ttrl_candidates(const std::vector<Transition>& batch, co
       Transition t = batch[i];
       t.tokens.assign(drawn[static_cast<size_t>(c)].begin(), drawn[static_cast<size_t>(c)].end());
       int matches = 0;
-      for (int d = 0; d < kDims; ++d) matches += t.tokens[static_cast<size_t>(d)] == vote[d];
+      t.logp_old = 0;
+      for (int d = 0; d < kDims; ++d) {
+        matches += t.tokens[static_cast<size_t>(d)] == vote[d];
+        t.logp_old += log_probs(static_cast<Eigen::Index>(i), d * kBins + t.tokens[static_cast<size_t>(d)]);
+      }
       t.reward = static_cast<double>(matches) / kDims;
       out.push_back(std::move(t));
     }

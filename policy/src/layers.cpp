@@ -148,6 +148,30 @@ void Film::backward(const Matrix& x, const ImageShape& shape, const Matrix& cond
   linear.backward(cond, ws.xa, ws.dgb, grad, dcond, train_base);
 }
 
+// ---------------------------------------------------------------- embedding bag
+
+void embedding_bag_forward(const Matrix& table, const std::vector<std::vector<int32_t>>& tokens, Matrix& out) {
+  out.resize(static_cast<Eigen::Index>(tokens.size()), table.cols());
+  for (size_t s = 0; s < tokens.size(); ++s) {
+    assert(!tokens[s].empty());
+    auto e = out.row(static_cast<Eigen::Index>(s));
+    e.setZero();
+    for (int32_t t : tokens[s]) {
+      assert(t >= 0 && t < table.rows());
+      e += table.row(t);
+    }
+    e *= 1.0f / static_cast<float>(tokens[s].size());
+  }
+}
+
+void embedding_bag_backward(const std::vector<std::vector<int32_t>>& tokens, const Matrix& dout, Matrix& dtable) {
+  assert(dout.rows() == static_cast<Eigen::Index>(tokens.size()) && dout.cols() == dtable.cols());
+  for (size_t s = 0; s < tokens.size(); ++s) {
+    const float inv = 1.0f / static_cast<float>(tokens[s].size());
+    for (int32_t t : tokens[s]) dtable.row(t) += inv * dout.row(static_cast<Eigen::Index>(s));
+  }
+}
+
 // ---------------------------------------------------------------- SpatialSoftmax
 
 namespace {

@@ -14,6 +14,14 @@ void LoraLinearGrad::set_zero() {
   db.setZero();
 }
 
+void LoraLinearGrad::add(const LoraLinearGrad& o) {
+  assert(dW.size() == o.dW.size() && dA.size() == o.dA.size() && dB.size() == o.dB.size() && db.size() == o.db.size());
+  dW += o.dW;
+  db += o.db;
+  dA += o.dA;
+  dB += o.dB;
+}
+
 LoraLinear::LoraLinear(std::string name, int in_features, int out_features)
     : W(Matrix::Zero(out_features, in_features)), b(Vector::Zero(out_features)), name_(std::move(name)) {
   assert(in_features > 0 && out_features > 0);

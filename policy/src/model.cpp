@@ -99,18 +99,11 @@ void CompactVlaGrad::set_zero() {
 }
 
 void CompactVlaGrad::add(const CompactVlaGrad& o) {
-  auto add_one = [](LoraLinearGrad& a, const LoraLinearGrad& b) {
-    assert(a.dW.size() == b.dW.size() && a.dA.size() == b.dA.size() && a.dB.size() == b.dB.size());
-    a.dW += b.dW;
-    a.db += b.db;
-    a.dA += b.dA;
-    a.dB += b.dB;
-  };
-  for (int i = 0; i < 4; ++i) add_one(conv[i], o.conv[i]);
-  for (int i = 0; i < 3; ++i) add_one(film[i], o.film[i]);
-  add_one(fc1, o.fc1);
-  add_one(fc2, o.fc2);
-  add_one(head, o.head);
+  for (int i = 0; i < 4; ++i) conv[i].add(o.conv[i]);
+  for (int i = 0; i < 3; ++i) film[i].add(o.film[i]);
+  fc1.add(o.fc1);
+  fc2.add(o.fc2);
+  head.add(o.head);
   embedding += o.embedding;
 }
 
@@ -389,22 +382,14 @@ void CompactVla::forward_preprocessed(const std::vector<VlaInput>& batch, VlaWor
 
   // Instruction embedding (mean of the token rows) and standardised proprio, into the fusion input.
   const int kp_dims = 2 * config_.channels[3], pd = config_.proprio_dims, ed = config_.embed_dim;
-  ws.embedding.resize(n, ed);
   ws.fused.resize(n, kp_dims + pd + ed);
   ws.instruction_tokens.resize(n);
+  for (int s = 0; s < n; ++s)  // copies for the backward; capacity reused: no allocation
+    ws.instruction_tokens[s].assign(batch[s].instruction->begin(), batch[s].instruction->end());
+  embedding_bag_forward(embedding, ws.instruction_tokens, ws.embedding);
   for (int s = 0; s < n; ++s) {
-    const std::vector<int32_t>& tokens = *batch[s].instruction;
-    assert(!tokens.empty());
-    ws.instruction_tokens[s].assign(tokens.begin(), tokens.end());  // capacity reused: no allocation
-    auto e = ws.embedding.row(s);
-    e.setZero();
-    for (int32_t t : tokens) {
-      assert(t >= 0 && t < embedding.rows());
-      e += embedding.row(t);
-    }
-    e *= 1.0f / static_cast<float>(tokens.size());
     for (int d = 0; d < pd; ++d) ws.fused(s, kp_dims + d) = (batch[s].proprio[d] - proprio_mean[d]) / proprio_std[d];
-    ws.fused.row(s).tail(ed) = e;
+    ws.fused.row(s).tail(ed) = ws.embedding.row(s);
   }
 
   // Vision trunk.
@@ -527,14 +512,7 @@ void CompactVla::backward_logits(const Matrix& dlogits, VlaWorkspace& ws, Compac
     if (!below_conv) break;
   }
 
-  if (train_base) {
-    // Embedding bag: each token row receives dL/de / len.
-    for (int s = 0; s < ws.batch; ++s) {
-      const std::vector<int32_t>& toks = ws.instruction_tokens[s];
-      const float inv = 1.0f / static_cast<float>(toks.size());
-      for (int32_t t : toks) grad.embedding.row(t) += inv * ws.dembedding.row(s);
-    }
-  }
+  if (train_base) embedding_bag_backward(ws.instruction_tokens, ws.dembedding, grad.embedding);
 }
 
 // ---------------------------------------------------------------- parameters

@@ -66,14 +66,10 @@ void ProgressNetGrad::set_zero() {
 }
 
 void ProgressNetGrad::add(const ProgressNetGrad& o) {
-  auto add_layer = [](LoraLinearGrad& a, const LoraLinearGrad& b) {
-    a.dW += b.dW;
-    a.db += b.db;
-  };
-  for (int i = 0; i < 3; ++i) add_layer(conv[i], o.conv[i]);
-  for (int i = 0; i < 2; ++i) add_layer(film[i], o.film[i]);
-  add_layer(fc1, o.fc1);
-  add_layer(fc2, o.fc2);
+  for (int i = 0; i < 3; ++i) conv[i].add(o.conv[i]);
+  for (int i = 0; i < 2; ++i) film[i].add(o.film[i]);
+  fc1.add(o.fc1);
+  fc2.add(o.fc2);
   embedding += o.embedding;
 }
 
@@ -161,21 +157,14 @@ void ProgressNet::preprocess(const std::vector<FrameInput>& batch, TrunkWorkspac
 void ProgressNet::trunk(const std::vector<FrameInput>& batch, TrunkWorkspace& ws, const ProgressAugmentation* aug,
                         Rng* rng) const {
   assert(!aug || rng);
-  const int n = static_cast<int>(batch.size()), ed = config_.embed_dim;
+  const int n = static_cast<int>(batch.size());
   ws.batch = n;
   preprocess(batch, ws, aug, rng);
 
-  ws.embedding.resize(n, ed);
   ws.instruction_tokens.resize(n);
-  for (int s = 0; s < n; ++s) {
-    const std::vector<int32_t>& tokens = *batch[s].instruction;
-    assert(!tokens.empty());
-    ws.instruction_tokens[s].assign(tokens.begin(), tokens.end());
-    auto e = ws.embedding.row(s);
-    e.setZero();
-    for (int32_t t : tokens) e += embedding.row(t);
-    e *= 1.0f / static_cast<float>(tokens.size());
-  }
+  for (int s = 0; s < n; ++s)  // copies for the backward; capacity reused
+    ws.instruction_tokens[s].assign(batch[s].instruction->begin(), batch[s].instruction->end());
+  policy::embedding_bag_forward(embedding, ws.instruction_tokens, ws.embedding);
 
   ws.shape[0] = {n, config_.image_h, config_.image_w, 3};
   const Matrix* x = &ws.image;
@@ -243,11 +232,7 @@ void ProgressNet::backward(const Vector& dlogit, HeadWorkspace& hs, TrunkWorkspa
     const Matrix& conv_in = i == 0 ? ws.image : ws.act[i - 1];
     conv[i].backward(conv_in, ws.shape[i], *dconv, ws.conv_ws[i], grad.conv[i], i > 0 ? &ws.dact[i - 1] : nullptr, true);
   }
-  for (int s = 0; s < n; ++s) {  // embedding bag: each token row receives dL/de / len
-    const std::vector<int32_t>& toks = ws.instruction_tokens[s];
-    const float inv = 1.0f / static_cast<float>(toks.size());
-    for (int32_t t : toks) grad.embedding.row(t) += inv * ws.dembedding.row(s);
-  }
+  policy::embedding_bag_backward(ws.instruction_tokens, ws.dembedding, grad.embedding);
 }
 
 void ProgressNet::init_grad(ProgressNetGrad& grad) const {
@@ -338,12 +323,8 @@ float ProgressEstimator::score(const uint8_t* rgb, int width, int height) {
   const std::string why = net_.check_input(batch_[0]);
   if (!why.empty()) throw std::invalid_argument("frame: " + why);
   net_.trunk(batch_, ws_);
-  current_ = ws_.features;
-  if (frames_ == 0) {
-    first_ = ws_.features;
-    embedding_ = ws_.embedding;
-  }
-  net_.head(current_, first_, embedding_, hs_);
+  if (frames_ == 0) first_ = ws_.features;
+  net_.head(ws_.features, first_, ws_.embedding, hs_);
   ++frames_;
   return sigmoid(hs_.logit(0, 0));
 }

@@ -124,6 +124,7 @@ TEST(Ttrl, CandidatesVoteAndAreRewardedByAgreement) {
       at_vote += x.tokens[d] == 10 + d;
     }
     EXPECT_DOUBLE_EQ(x.reward, matches / 7.0);
+    EXPECT_NEAR(x.logp_old, matches * std::log(0.75) + (7 - matches) * std::log(0.25), 1e-5);
   }
   EXPECT_NEAR(at_vote / (64.0 * 7), 0.75, 0.06);
 }

@@ -36,7 +36,8 @@ struct TestTimeLearnerConfig {
 
 // TTRL's pseudo-labelled batch for `batch` (see TestTimeLearnerConfig::ttrl_candidates), given
 // the policy's per-group log-probabilities at its observations (batch x 7*256). Tokens are drawn
-// from `rng`; ties of the vote go to the lower token. logp_old is left for the caller to fill.
+// from `rng`; ties of the vote go to the lower token. logp_old is each candidate's
+// log-probability under `log_probs` (the current policy's: PPO's ratio starts at 1).
 std::vector<Transition> ttrl_candidates(const std::vector<Transition>& batch, const policy::Matrix& log_probs,
                                         int candidates, Rng& rng);
 

@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "ttvla/policy/lora_linear.h"
 
@@ -103,6 +104,12 @@ class SpatialSoftmax {
  private:
   float temperature_;
 };
+
+// Embedding bag (mean), the instruction encoder: out row s = the mean of the table rows
+// tokens[s] (each non-empty and in range, asserted). backward adds dout row s / |tokens[s]| to
+// each of those rows of dtable.
+void embedding_bag_forward(const Matrix& table, const std::vector<std::vector<int32_t>>& tokens, Matrix& out);
+void embedding_bag_backward(const std::vector<std::vector<int32_t>>& tokens, const Matrix& dout, Matrix& dtable);
 
 // Action heads. logits: n x (groups * bins); group d occupies columns [d * bins, (d + 1) * bins).
 void grouped_log_softmax(const Matrix& logits, int groups, Matrix& log_probs);

@@ -27,6 +27,8 @@ struct LoraLinearGrad {
   Matrix dW, dA, dB;
   Vector db;
   void set_zero();
+  // this += other (same shapes): per-thread gradients of a data-parallel step, summed.
+  void add(const LoraLinearGrad& other);
 };
 
 class LoraLinear {

@@ -161,7 +161,7 @@ class ProgressEstimator {
   std::vector<int32_t> tokens_;
   TrunkWorkspace ws_;
   HeadWorkspace hs_;
-  Matrix first_, current_, embedding_;
+  Matrix first_;  // f(o_0)
   std::vector<FrameInput> batch_;
   int frames_ = 0;
 };
