@@ -203,7 +203,6 @@ class InferenceService {
       note_learners();
       if (learner_changed_this_episode_) return;  // no adapter is coming for this episode
     }
-    note_learners();
     if (adapter_version_ < due && (++adapter_timeouts_ <= 5 || adapter_timeouts_ % 100 == 0))
       spdlog::warn("episode {} step {}: adapter version {} is due but not here after {} ms; acting with version {} "
                    "({} such waits so far)", episode_, step, due, options_.adapter_wait_ms, adapter_version_,

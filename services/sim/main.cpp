@@ -112,27 +112,25 @@ class SimService {
     return true;
   }
 
-  // Lockstep: the action answering (episode, step), or nullopt after the timeout.
-  bool wait_for_action(uint64_t episode_id, uint32_t step, sim::Action* out) {
+  // Lockstep: the action answering (episode, step) into *out, or why none came (the timeout, a STOP).
+  enum class ActionWait { received, timed_out, stopped };
+  ActionWait wait_for_action(uint64_t episode_id, uint32_t step, sim::Action* out) {
     const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                              std::chrono::duration<double>(options_.action_timeout_s));
     msg::Action a;
     while (!shutdown_requested()) {
       const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
-      if (left.count() <= 0) return false;
-      if (stop_requested(episode_id)) {
-        stopped_ = true;
-        return false;
-      }
+      if (left.count() <= 0) return ActionWait::timed_out;
+      if (stop_requested(episode_id)) return ActionWait::stopped;
       if (!actions_.take(a, std::min(left, std::chrono::milliseconds(100)))) continue;
       if (a.episode_id() != episode_id || a.step() != step) {
         ++stale_actions_;  // an answer to another episode or step (late, duplicate, foreign)
         continue;
       }
       for (int d = 0; d < sim::kActionDims; ++d) out->values[d] = a.action()[d];
-      return true;
+      return ActionWait::received;
     }
-    return false;
+    return ActionWait::timed_out;
   }
 
   // Realtime: the newest action of this episode that arrived so far, if any.
@@ -190,9 +188,9 @@ class SimService {
         return;
       }
       if (lockstep) {
-        stopped_ = false;
-        if (!wait_for_action(id, t, &action)) {
-          const std::string why = stopped_ ? "stopped at step " + std::to_string(t)
+        const ActionWait wait = wait_for_action(id, t, &action);
+        if (wait != ActionWait::received) {
+          const std::string why = wait == ActionWait::stopped ? "stopped at step " + std::to_string(t)
                                            : "no action for step " + std::to_string(t) + " within " +
                                                  std::to_string(options_.action_timeout_s) + " s (lockstep)";
           spdlog::warn("episode {}: {}", id, why);
@@ -233,7 +231,6 @@ class SimService {
   dds::Reader<msg::Action> actions_;
   std::set<uint64_t> finished_;
   std::deque<msg::EpisodeCommand> deferred_;  // STARTs that arrived during an episode
-  bool stopped_ = false;                      // the last wait_for_action ended by a STOP
   uint64_t stale_actions_ = 0;
 };
 
