@@ -64,6 +64,25 @@ struct EvalOptions {
 // The options as `ttvla eval` arguments, for the worker processes of --workers (all but --out,
 // --domain, --workers and the shard, which the caller sets per worker). Floats keep every digit
 // (std::to_string would turn --lr 1e-7 into 0.000000).
+std::string exact(double v);
+
+// An episode of a run: (task, arm, seed). --resume and the merge of workers match records by it.
+using EpisodeKey = std::tuple<std::string, std::string, uint64_t>;
+EpisodeKey key_of(const EpisodeRecord& r) { return {r.task, r.arm, r.seed}; }
+
+// OUT/episodes.jsonl, which must not hold episodes yet unless the run resumes.
+std::string episodes_path(const EvalOptions& o) {
+  const std::string path = o.out + "/episodes.jsonl";
+  if (!o.resume && std::filesystem::exists(path) && std::filesystem::file_size(path) > 0)
+    throw std::invalid_argument(o.out + " already has episodes: pass --resume to continue that run, or another --out");
+  return path;
+}
+
+// The shard that runs (task, trial), all arms of it: its index modulo the shard count.
+int shard_of(size_t task_index, uint64_t trial, int trials, int shards) {
+  return static_cast<int>((task_index * static_cast<size_t>(trials) + trial) % static_cast<size_t>(shards));
+}
+
 std::string exact(double v) {
   char text[32];
   std::snprintf(text, sizeof text, "%.9g", v);
@@ -159,9 +178,7 @@ void run_eval(const EvalOptions& o) {
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
   std::filesystem::create_directories(o.out + "/logs");
-  const std::string log_path = o.out + "/episodes.jsonl";
-  if (!o.resume && std::filesystem::exists(log_path) && std::filesystem::file_size(log_path) > 0)
-    throw std::invalid_argument(o.out + " already has episodes: pass --resume to continue that run, or another --out");
+  const std::string log_path = episodes_path(o);
   // Data-sharing pools of killed processes stay in /dev/shm; remove those (live ones are kept).
   dds::clean_shared_memory();
 
@@ -222,7 +239,6 @@ void run_eval(const EvalOptions& o) {
     }
     return restarted;
   };
-  auto check_services = [&] { restart_dead_services(); };
   // The TT-VLA arm starts once the learner reads commands (sim + inference + learner) and the
   // reward service publishes progress.
   auto wait_for_arm_services = [&](std::vector<std::unique_ptr<ChildProcess>>& group) {
@@ -233,7 +249,7 @@ void run_eval(const EvalOptions& o) {
     // below absorbs a learner that is still matching.
     auto ready = [&] { return external || group.back()->log_contains("ready on domain"); };
     while (!(commands.matched() >= 3 && progress.matched() >= 1 && ready())) {
-      check_services();
+      restart_dead_services();
       if (shutdown_requested()) throw std::runtime_error("interrupted while waiting for the learner and the reward service");
       if (Clock::now() > deadline)
         throw std::runtime_error("the learner and a progress publisher did not join domain " + std::to_string(domain) +
@@ -255,7 +271,7 @@ void run_eval(const EvalOptions& o) {
       return true;
     };
     while (!(commands.matched() >= command_readers && statuses.matched() >= 1 && policy_ready())) {
-      check_services();
+      restart_dead_services();
       if (shutdown_requested()) throw std::runtime_error("interrupted while waiting for the services to join");
       if (Clock::now() > discovery_deadline)
         throw std::runtime_error("the sim" + std::string(command_readers > 1 ? " and the inference service" : "") +
@@ -284,11 +300,8 @@ void run_eval(const EvalOptions& o) {
       std::fprintf(stderr, "resuming: %zu episodes on record did not finish; they run again\n", unfinished);
     }
   }
-  auto on_record = [&](const std::string& task, const std::string& arm, uint64_t seed) {
-    for (const auto& r : records)
-      if (r.task == task && r.arm == arm && r.seed == seed) return true;
-    return false;
-  };
+  std::set<EpisodeKey> on_record;
+  for (const auto& r : records) on_record.insert(key_of(r));
   if (o.resume) std::fprintf(stderr, "resuming: %zu episodes on record in %s\n", records.size(), log_path.c_str());
   std::ofstream episodes_log(log_path, std::ios::app);
   // This shard's (task, trial) indices are those equal to shard_index modulo shard_count; every arm runs each.
@@ -399,11 +412,9 @@ void run_eval(const EvalOptions& o) {
         const std::string& task = tasks[task_index];
         if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
         // --workers: this worker's share; every arm of a (task, trial) runs in the same worker.
-        if ((task_index * static_cast<size_t>(o.trials) + static_cast<size_t>(trial)) % static_cast<size_t>(o.shard_count) !=
-            static_cast<size_t>(o.shard_index))
-          continue;
+        if (shard_of(task_index, static_cast<uint64_t>(trial), o.trials, o.shard_count) != o.shard_index) continue;
         const uint64_t seed = o.seed + static_cast<uint64_t>(trial);
-        if (on_record(task, arm, seed)) continue;
+        if (on_record.count({task, arm, seed})) continue;
         EpisodeRecord rec = run_episode(task, arm, seed, o.horizon_steps);
         for (int retry = 1; !disruption.empty() && retry <= o.retries; ++retry) {
           std::fprintf(stderr, "\nepisode %s seed %llu: %s; running it again (retry %d of %d)\n", task.c_str(),
@@ -433,23 +444,20 @@ void run_eval_workers(const EvalOptions& o) {
   const int base = o.domain >= 0 ? o.domain
                                  : (std::getenv("TTVLA_DOMAIN") ? std::atoi(std::getenv("TTVLA_DOMAIN"))
                                                                 : 100 + static_cast<int>(getpid() % 100));
-  const std::string merged_path = o.out + "/episodes.jsonl";
-  if (!o.resume && std::filesystem::exists(merged_path) && std::filesystem::file_size(merged_path) > 0)
-    throw std::invalid_argument(o.out + " already has episodes: pass --resume to continue that run, or another --out");
+  const std::string merged_path = episodes_path(o);
   std::filesystem::create_directories(o.out + "/workers");
   auto worker_log = [&](int i) { return o.out + "/workers/" + std::to_string(i) + "/episodes.jsonl"; };
   if (o.resume) {
     // Records already merged (or placed there by hand, such as a baseline arm run elsewhere on the
     // same seeds) go to the worker whose share they are, so that no worker runs them again.
-    std::vector<std::set<std::tuple<std::string, std::string, uint64_t>>> have(o.workers);
+    std::vector<std::set<EpisodeKey>> have(o.workers);
     for (int i = 0; i < o.workers; ++i)
-      for (const auto& r : read_episode_records(worker_log(i))) have[i].insert({r.task, r.arm, r.seed});
+      for (const auto& r : read_episode_records(worker_log(i))) have[i].insert(key_of(r));
     for (const auto& r : read_episode_records(merged_path)) {
       const auto task = std::find(tasks.begin(), tasks.end(), r.task);
       if (task == tasks.end() || r.seed < o.seed || r.seed >= o.seed + static_cast<uint64_t>(o.trials)) continue;
-      const size_t index = static_cast<size_t>(task - tasks.begin()) * o.trials + (r.seed - o.seed);
-      const int i = static_cast<int>(index % static_cast<size_t>(o.workers));
-      if (!have[i].insert({r.task, r.arm, r.seed}).second) continue;
+      const int i = shard_of(static_cast<size_t>(task - tasks.begin()), r.seed - o.seed, o.trials, o.workers);
+      if (!have[i].insert(key_of(r)).second) continue;
       std::filesystem::create_directories(o.out + "/workers/" + std::to_string(i));
       std::ofstream(worker_log(i), std::ios::app) << r.to_json().dump() << "\n";
     }
@@ -486,11 +494,11 @@ void run_eval_workers(const EvalOptions& o) {
   // One record per (task, arm, seed): a resumed run with another worker count may have run an
   // episode in two workers' folders; the first on record wins.
   std::vector<EpisodeRecord> records;
-  std::set<std::tuple<std::string, std::string, uint64_t>> seen;
+  std::set<EpisodeKey> seen;
   std::ofstream merged(merged_path, std::ios::trunc);
   for (int i = 0; i < o.workers; ++i)
     for (auto& r : read_episode_records(worker_log(i))) {
-      if (!seen.insert({r.task, r.arm, r.seed}).second) continue;
+      if (!seen.insert(key_of(r)).second) continue;
       merged << r.to_json().dump() << "\n";
       records.push_back(std::move(r));
     }
