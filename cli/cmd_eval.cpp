@@ -264,13 +264,16 @@ void run_eval(const EvalOptions& o) {
   auto wait_for_sim_and_policy = [&] {
     const int join_s = external ? 120 : 30;
     const auto discovery_deadline = Clock::now() + std::chrono::seconds(join_s);
-    // A restarted policy reads commands again; its old reader may still count until its lease ends.
-    auto policy_ready = [&] {
+    // Every local service has said it is ready (a restarted one anew: its old reader of commands
+    // may still count until its lease ends). The sim gives a policy a bounded time to match once
+    // an episode starts; a policy still loading (under load, or with DDS Security's handshakes)
+    // would miss it.
+    auto services_ready = [&] {
       for (const auto& s : services)
-        if (s->restarts() > 0 && !s->log_contains("ready on domain")) return false;
+        if (!s->log_contains("ready on domain")) return false;
       return true;
     };
-    while (!(commands.matched() >= command_readers && statuses.matched() >= 1 && policy_ready())) {
+    while (!(commands.matched() >= command_readers && statuses.matched() >= 1 && services_ready())) {
       restart_dead_services();
       if (shutdown_requested()) throw std::runtime_error("interrupted while waiting for the services to join");
       if (Clock::now() > discovery_deadline)
