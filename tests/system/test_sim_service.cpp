@@ -52,7 +52,7 @@ bool final_status(ttvla::dds::Reader<msg::EpisodeStatus>& statuses, uint64_t id,
 // Runs one expert episode through a fresh sim + expert pair of processes and hashes every
 // observation frame it publishes.
 uint64_t episode_hash(uint64_t seed, uint32_t horizon, int* frames) {
-  Service sim("ttvla-sim");
+  Service sim("ttvla-sim", {"--observers", "1"});  // this test's reader: the expert reads sim state
   Service expert("ttvla-expert");
   ttvla::dds::Participant participant({.name = "test"});
   ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
