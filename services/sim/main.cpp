@@ -29,9 +29,9 @@ struct Options {
   std::string tasks = sim::TaskSuite::default_path();
   double action_timeout_s = 10.0;
   // Joining takes long under load or with DDS Security's handshakes, and the wait ends as soon
-  // as the policy has matched, so this bound is generous.
+  // as the readers have matched, so this bound is generous.
   double join_timeout_s = 60.0;
-  int observers = 0;  // readers of ttvla/observation a lockstep episode waits for (recorder, test)
+  int observers = 0;  // readers of ttvla/observation an episode waits for (a recorder, a test)
   int max_horizon_steps = 1000;
 };
 
@@ -105,14 +105,14 @@ class SimService {
     return stop;
   }
 
-  // Lockstep needs a policy: a reader of observations or sim state and a writer of actions; and
-  // the --observers readers of observations, which would otherwise miss the first frames (a
-  // reader that has matched our writer may not yet be matched by it).
-  bool wait_for_policy() {
+  // Lockstep needs a policy: a reader of observations or sim state and a writer of actions. Either
+  // mode waits for the --observers readers of observations, which would otherwise miss the first
+  // frames (a reader that has matched our writer may not yet be matched by it).
+  bool wait_for_readers(bool lockstep) {
     const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                              std::chrono::duration<double>(options_.join_timeout_s));
-    while (actions_.matched() < 1 || observations_.matched() + states_.matched() < 1 ||
-           observations_.matched() < static_cast<size_t>(options_.observers)) {
+    auto policy_matched = [&] { return actions_.matched() >= 1 && observations_.matched() + states_.matched() >= 1; };
+    while ((lockstep && !policy_matched()) || observations_.matched() < static_cast<size_t>(options_.observers)) {
       if (Clock::now() > deadline || shutdown_requested()) return false;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
@@ -174,8 +174,10 @@ class SimService {
     }
     spdlog::info("episode {}: task {} seed {} {} \"{}\"", id, task, c.seed(), lockstep ? "lockstep" : "realtime",
                  env_.instruction());
-    if (lockstep && !wait_for_policy()) {
-      const std::string why = "no policy" + std::string(options_.observers > 0 ? " (or fewer than --observers readers)" : "") +
+    if (!wait_for_readers(lockstep)) {
+      const std::string why = std::string(lockstep ? "no policy" : "") +
+                              (options_.observers > 0 ? std::string(lockstep ? " or " : "") + "fewer than " +
+                                                            std::to_string(options_.observers) + " observers" : "") +
                               " joined within " + std::to_string(options_.join_timeout_s) + " s";
       spdlog::warn("episode {}: {}", id, why);
       publish_status(c, msg::FAILED, 0, false, why);
@@ -253,10 +255,10 @@ int main(int argc, char** argv) {
   app.add_option("--action-timeout", options.action_timeout_s, "lockstep: seconds to wait for an action")
       ->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--join-timeout", options.join_timeout_s,
-                 "lockstep: seconds an episode waits for its policy (and --observers) to match")
+                 "seconds an episode waits for its policy (lockstep) and --observers to match")
       ->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--observers", options.observers,
-                 "lockstep: readers of ttvla/observation an episode waits for (a recorder, a test), policy included")
+                 "readers of ttvla/observation an episode waits for (a recorder, a test), a policy's included")
       ->capture_default_str()->check(CLI::NonNegativeNumber);
   CLI11_PARSE(app, argc, argv);
   ttvla::install_shutdown_handlers();

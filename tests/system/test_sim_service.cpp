@@ -173,7 +173,7 @@ TEST_F(SimServiceTest, InvalidActionsAreRejectedAndTheEpisodeGoesOn) {
 }
 
 TEST_F(SimServiceTest, RealtimeModeStepsAtTheControlRateAndFinishes) {
-  Service sim("ttvla-sim");
+  Service sim("ttvla-sim", {"--observers", "1"});
   Service expert("ttvla-expert");
   ttvla::dds::Participant participant({.name = "test"});
   ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
