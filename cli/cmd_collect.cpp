@@ -2,8 +2,9 @@
 // the scripted expert's action and the staged progress. The executed action is the expert's,
 // optionally perturbed DART-style so that the data shows recoveries (Perturbation below), or
 // the compact VLA's (--policy vla): DAgger-style rollouts, with the states the policy itself
-// reaches, its failures included, labelled by the expert. Both feed behaviour cloning and the
-// learned progress estimator.
+// reaches, its failures included, labelled by the expert (replanning from each state; a rollout
+// ends early when the object falls off the table). Both feed behaviour cloning and the learned
+// progress estimator.
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -102,7 +103,12 @@ struct CollectOptions {
   std::string policy = "expert";  // who acts: expert or vla (labels are always the expert's)
   std::string weights = policy::default_model_path();
   float temperature = 1.0f;
+  double expert_mix = 0.0;  // --policy vla: per-step probability that the expert's action runs (DAgger's beta)
 };
+
+// Below this the target object has fallen off the table: nothing the arm does matters any more,
+// so a rollout ends there rather than teach labels from an unreachable state.
+constexpr double kOffTableZM = -0.02;
 
 void run_collect(const CollectOptions& o) {
   int fw = 0, fh = 0;
@@ -116,6 +122,8 @@ void run_collect(const CollectOptions& o) {
   if (o.perturb.push_m < 0 || o.perturb.push_m > 0.04) throw std::invalid_argument("--push-size must be in [0, 0.04] m");
   if (o.perturb.wander_prob < 0 || o.perturb.wander_prob > 1) throw std::invalid_argument("--wander must be in [0, 1]");
   if (o.perturb.wander_max_steps < 4 || o.perturb.wander_max_steps > 80) throw std::invalid_argument("--wander-steps must be in [4, 80]");
+  if (o.expert_mix < 0 || o.expert_mix > 1) throw std::invalid_argument("--expert-mix must be in [0, 1]");
+  if (o.expert_mix > 0 && o.policy != "vla") throw std::invalid_argument("--expert-mix needs --policy vla");
   const sim::Catalog catalog = sim::load_catalog(o.files.catalog);
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
@@ -140,12 +148,17 @@ void run_collect(const CollectOptions& o) {
     env.reset(task, seed);
     Perturbation perturbation(o.perturb, seed);
     if (actor) actor->start_episode(seed);
-    sim::ScriptedExpert expert;
+    Rng mix_rng = Rng(seed).fork(11);
+    // Labelling another policy's states, the expert re-derives its phase from them (expert.h).
+    sim::ExpertParams expert_params;
+    expert_params.replan_from_state = actor != nullptr;
+    sim::ScriptedExpert expert(expert_params);
     sim::DemoEpisode ep;
     ep.frame_width = fw;
     ep.frame_height = fh;
     ep.instruction = env.instruction();
     while (!env.done()) {
+      if (actor && env.physics().object_pose(0).translation().z() < kOffTableZM) break;
       sim::DemoStep s;
       cv::Mat full(env.height(), env.width(), CV_8UC3, const_cast<uint8_t*>(env.rgb().data()));
       cv::resize(full, small, small.size(), 0, 0, cv::INTER_AREA);
@@ -160,7 +173,7 @@ void run_collect(const CollectOptions& o) {
       s.expert_phase = phase_index(expert.phase());
       s.progress = static_cast<float>(env.staged_progress());
       sim::Action executed = label;
-      if (actor) {
+      if (actor && !(o.expert_mix > 0 && mix_rng.uniform() < o.expert_mix)) {
         const policy::ActResult a = actor->act(full.data, env.width(), env.height(), s.proprio.data(),
                                                env.instruction(), static_cast<uint32_t>(ep.steps.size()));
         for (int d = 0; d < sim::kActionDims; ++d) executed.values[d] = a.action[d];
@@ -216,6 +229,9 @@ void add_collect_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--weights", opts->weights, "--policy vla: base weights")->capture_default_str();
   cmd->add_option("--temperature", opts->temperature, "--policy vla: sampling temperature")->capture_default_str();
+  cmd->add_option("--expert-mix", opts->expert_mix,
+                  "--policy vla: probability per step that the expert's action runs instead (DAgger's beta)")
+      ->capture_default_str();
   cmd->callback([opts] { run_collect(*opts); });
 }
 

@@ -279,6 +279,16 @@ Action ScriptedExpert::act(const ExpertInput& in) {
   Eigen::Matrix3d desired_rotation = robot::top_down_rotation(target_yaw);
   bool close = false;
 
+  if (params_.replan_from_state) {
+    const bool holding_phase = phase_ == "close" || phase_ == "lift" || phase_ == "carry" || phase_ == "lower" ||
+                               phase_ == "release";
+    if (in.object_grasped && !holding_phase && !resting_on_receptacle(g)) {
+      set_phase("lift");
+      lost_steps_ = 0;
+    }
+    if (!in.object_grasped && (phase_ == "retreat" || phase_ == "done") && !resting_on_receptacle(g))
+      set_phase("approach");
+  }
   if (phase_ == "lift" || phase_ == "carry" || phase_ == "lower") {
     lost_steps_ = in.object_grasped ? 0 : lost_steps_ + 1;
     if (lost_steps_ >= 2) set_phase("approach");  // slipped, dropped or teleported

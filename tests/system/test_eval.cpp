@@ -92,6 +92,11 @@ TEST(Collect, WritesADatasetThatReadsBack) {
   }
   EXPECT_GT(policy_differs, 10);
   std::filesystem::remove_all(rollouts);
+  // DAgger's beta = 1: the expert acts at every step, so what ran is the label.
+  ASSERT_EQ(std::system((vla + " --expert-mix 1").c_str()), 0) << "see " << rollouts << ".log";
+  for (const auto& s : ttvla::sim::read_demo_episode(rollouts + "/" + rollout_infos[0].file).steps)
+    ASSERT_EQ(s.action, s.expert_action);
+  std::filesystem::remove_all(rollouts);
 }
 
 // Both arms with the shipped policy: paired comparisons in results.json, the Table 1 layout in

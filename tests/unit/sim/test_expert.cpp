@@ -136,6 +136,36 @@ TEST(Expert, ReplansWhenTheObjectLeavesTheGrasp) {
   EXPECT_TRUE(r.placed);
 }
 
+// DAgger labelling: another policy grasped the object while the expert was still approaching.
+// Replanning from the state, the expert's label is to keep the jaw closed and carry on (and it then
+// finishes the task); its plain phase machine would open the jaw and approach again.
+TEST(Expert, ReplanningFromStateLiftsAnObjectAnotherPolicyGrasped) {
+  for (const bool replan : {false, true}) {
+    PhysicsWorld w;
+    ScriptedExpert expert;
+    set_up(w, make_object(CollisionShape::Kind::Box, 0.04, 0.08, 0.04), 0.075, -0.06, 0.0);
+    for (int step = 0; step < 60 && expert.phase() != "lift"; ++step) {
+      w.apply_action(expert.act(observe_world(w)));
+      w.step_control();
+    }
+    ASSERT_EQ(expert.phase(), "lift");
+    ASSERT_TRUE(w.object_grasped(0));
+    ExpertParams params;
+    params.replan_from_state = replan;
+    ScriptedExpert labeller(params);  // starts in "approach", as if it had not seen the grasp
+    const Action a = labeller.act(observe_world(w));
+    if (replan)
+      EXPECT_TRUE(labeller.phase() == "lift" || labeller.phase() == "carry") << labeller.phase();
+    else
+      EXPECT_EQ(labeller.phase(), "approach");
+    EXPECT_EQ(a.values[6], replan ? -1.0 : 1.0) << "gripper: -1 closed, +1 open; replan " << replan;
+    if (!replan) continue;
+    w.apply_action(a);
+    w.step_control();
+    EXPECT_TRUE(run(w, labeller, 80).placed);
+  }
+}
+
 TEST(Expert, HandlesRobotPoseOffsets) {
   PhysicsWorld w;
   for (const double wrist : {-0.6, 0.6}) {

@@ -46,6 +46,13 @@ struct ExpertParams {
   double max_rotation_step_rad = 0.4;
   double position_tolerance_m = 0.004;
   double rotation_tolerance_rad = 0.05;
+  // When another policy acts and the expert only labels (DAgger), the state can contradict the
+  // phase: the policy grasped the object during the approach, or still holds it after the
+  // expert's release. On: each step first re-derives the phase from such states (a grasp means
+  // lift, unless the object already rests on the receptacle; retreat or done with the object
+  // off the receptacle means approach). Off, the expert's own rollouts never meet them except
+  // through injected perturbations, and its demonstrations stay as they were.
+  bool replan_from_state = false;
 };
 
 class ScriptedExpert {
