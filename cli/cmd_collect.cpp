@@ -3,7 +3,7 @@
 // optionally perturbed DART-style so that the data shows recoveries (Perturbation below), or
 // the compact VLA's (--policy vla): DAgger-style rollouts, with the states the policy itself
 // reaches, its failures included, labelled by the expert (replanning from each state; a rollout
-// ends early when the object falls off the table). Both feed behaviour cloning and the learned
+// ends early when the object falls off the table or out of reach). Both feed behaviour cloning and the learned
 // progress estimator.
 #include <opencv2/imgproc.hpp>
 
@@ -106,9 +106,15 @@ struct CollectOptions {
   double expert_mix = 0.0;  // --policy vla: per-step probability that the expert's action runs (DAgger's beta)
 };
 
-// Below this the target object has fallen off the table: nothing the arm does matters any more,
-// so a rollout ends there rather than teach labels from an unreachable state.
+// Past these the target object has fallen off the table or been knocked out of the workspace
+// (objects start within 8 cm of the table centre): nothing the arm does matters any more, so a
+// rollout ends there rather than teach labels from an unreachable state.
 constexpr double kOffTableZM = -0.02;
+constexpr double kWorkspaceRadiusM = 0.3;
+
+bool object_out_of_reach(const Eigen::Vector3d& p) {
+  return p.z() < kOffTableZM || p.head<2>().norm() > kWorkspaceRadiusM;
+}
 
 void run_collect(const CollectOptions& o) {
   int fw = 0, fh = 0;
@@ -158,7 +164,7 @@ void run_collect(const CollectOptions& o) {
     ep.frame_height = fh;
     ep.instruction = env.instruction();
     while (!env.done()) {
-      if (actor && env.physics().object_pose(0).translation().z() < kOffTableZM) break;
+      if (actor && object_out_of_reach(env.physics().object_pose(0).translation())) break;
       sim::DemoStep s;
       cv::Mat full(env.height(), env.width(), CV_8UC3, const_cast<uint8_t*>(env.rgb().data()));
       cv::resize(full, small, small.size(), 0, 0, cv::INTER_AREA);
