@@ -112,6 +112,10 @@ struct CollectOptions {
 constexpr double kOffTableZM = -0.02;
 constexpr double kWorkspaceRadiusM = 0.3;
 
+// What a grasp tolerates (the open jaw is 7.5 cm; the objects 2-5 cm across the jaw).
+constexpr double kLabellingRotationToleranceRad = 0.08;
+constexpr double kLabellingCloseToleranceM = 0.008;
+
 bool object_out_of_reach(const Eigen::Vector3d& p) {
   return p.z() < kOffTableZM || p.head<2>().norm() > kWorkspaceRadiusM;
 }
@@ -155,9 +159,15 @@ void run_collect(const CollectOptions& o) {
     Perturbation perturbation(o.perturb, seed);
     if (actor) actor->start_episode(seed);
     Rng mix_rng = Rng(seed).fork(11);
-    // Labelling another policy's states, the expert re-derives its phase from them (expert.h).
+    // Labelling another policy's states, the expert re-derives its phase from them and asks for
+    // the precision of a grasp, not of its own approach (expert.h).
     sim::ExpertParams expert_params;
-    expert_params.replan_from_state = actor != nullptr;
+    if (actor) {
+      expert_params.replan_from_state = true;
+      expert_params.descend_within_jaw_slack = true;
+      expert_params.rotation_tolerance_rad = kLabellingRotationToleranceRad;
+      expert_params.close_tolerance_m = kLabellingCloseToleranceM;
+    }
     sim::ScriptedExpert expert(expert_params);
     sim::DemoEpisode ep;
     ep.frame_width = fw;

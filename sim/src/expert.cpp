@@ -331,7 +331,7 @@ Action ScriptedExpert::act(const ExpertInput& in) {
         0.5 * (in.gripper_opening_m - g.grasp_width) - 0.004 - (g.grasp_xy - g.object_centre.head<2>()).norm();
     const bool low = tp.z() < z_clear;
     bool descend;
-    if (low) descend = open_enough && xy_error <= std::max(params_.position_tolerance_m, slack) &&
+    if (low || params_.descend_within_jaw_slack) descend = open_enough && xy_error <= std::max(params_.position_tolerance_m, slack) &&
                        rot_error <= 2 * params_.rotation_tolerance_rad;
     else descend = open_enough && xy_error <= params_.position_tolerance_m &&
                    rot_error <= params_.rotation_tolerance_rad;
@@ -339,7 +339,7 @@ Action ScriptedExpert::act(const ExpertInput& in) {
       set_phase("descend");
       desired = Eigen::Vector3d(g.grasp_xy.x(), g.grasp_xy.y(), g.grasp_z);
       desired_rotation = grasp_rotation;
-      if ((tp - desired).norm() <= 0.002 && (ee - desired).norm() <= 0.005) {
+      if ((tp - desired).norm() <= params_.close_tolerance_m && (ee - desired).norm() <= 2.5 * params_.close_tolerance_m) {
         set_phase("close");
         close = true;
       }

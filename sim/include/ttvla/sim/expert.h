@@ -53,6 +53,12 @@ struct ExpertParams {
   // off the receptacle means approach). Off, the expert's own rollouts never meet them except
   // through injected perturbations, and its demonstrations stay as they were.
   bool replan_from_state = false;
+  // Labelling another policy, too: it cannot reach millimetre alignment above the object, and a
+  // label that keeps saying "align first" teaches it never to descend. On: descend from any
+  // height once the open jaw's slack covers the xy error (as the expert always does when already
+  // low) and the yaw is within twice rotation_tolerance_rad.
+  bool descend_within_jaw_slack = false;
+  double close_tolerance_m = 0.002;  // target this close to the grasp point (ee within 2.5x): close
 };
 
 class ScriptedExpert {
