@@ -166,6 +166,31 @@ TEST(Expert, ReplanningFromStateLiftsAnObjectAnotherPolicyGrasped) {
   }
 }
 
+// Labelling another policy: a gripper 1 cm off above a small ball is within what the open jaw
+// tolerates. The expert itself aligns to 4 mm before it descends; labelling, it says descend.
+TEST(Expert, LabellingDescendsOnceTheJawsSlackCoversTheError) {
+  for (const bool within_slack : {false, true}) {
+    PhysicsWorld w;
+    set_up(w, make_object(CollisionShape::Kind::Sphere, 0.015, 0.0, 0.0, 'z', 0.05), 0.05, -0.05, 0.0);
+    const Eigen::Vector3d goal = w.object_pose(0).translation() + Eigen::Vector3d(0.01, 0.0, 0.08);
+    for (int step = 0; step < 20; ++step) {
+      Eigen::Vector3d d = goal - w.ee_target().translation();
+      if (d.norm() > 0.04) d *= 0.04 / d.norm();
+      Action a;
+      a.values = {d.x(), d.y(), d.z(), 0.0, 0.0, 0.0, 1.0};
+      w.apply_action(a);
+      w.step_control();
+    }
+    ASSERT_LT((w.ee_target().translation() - goal).norm(), 0.001);
+    ExpertParams params;
+    params.descend_within_jaw_slack = within_slack;
+    ScriptedExpert labeller(params);
+    const Action a = labeller.act(observe_world(w));
+    EXPECT_EQ(labeller.phase(), within_slack ? "descend" : "approach");
+    EXPECT_LT(a.values[2], within_slack ? -0.01 : 0.001) << "descending moves down; aligning stays level";
+  }
+}
+
 TEST(Expert, HandlesRobotPoseOffsets) {
   PhysicsWorld w;
   for (const double wrist : {-0.6, 0.6}) {
