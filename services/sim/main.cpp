@@ -175,10 +175,10 @@ class SimService {
     spdlog::info("episode {}: task {} seed {} {} \"{}\"", id, task, c.seed(), lockstep ? "lockstep" : "realtime",
                  env_.instruction());
     if (!wait_for_readers(lockstep)) {
-      const std::string why = std::string(lockstep ? "no policy" : "") +
-                              (options_.observers > 0 ? std::string(lockstep ? " or " : "") + "fewer than " +
-                                                            std::to_string(options_.observers) + " observers" : "") +
-                              " joined within " + std::to_string(options_.join_timeout_s) + " s";
+      std::string missing = lockstep ? "a policy" : "";
+      if (options_.observers > 0)
+        missing += fmt::format("{}{} readers of observations", missing.empty() ? "" : " or ", options_.observers);
+      const std::string why = fmt::format("{} did not join within {} s", missing, options_.join_timeout_s);
       spdlog::warn("episode {}: {}", id, why);
       publish_status(c, msg::FAILED, 0, false, why);
       return;

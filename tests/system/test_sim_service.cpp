@@ -88,6 +88,26 @@ TEST_F(SimServiceTest, SameSeedGivesIdenticalObservationBytesInSeparateProcesses
   EXPECT_EQ(a, b);
 }
 
+// Nobody to act, or fewer readers than --observers asks for: the episode fails after the
+// join timeout with a reason, and the sim serves the next command.
+TEST_F(SimServiceTest, MissingPolicyOrObserversEndTheEpisodeAfterTheJoinTimeout) {
+  Service sim("ttvla-sim", {"--join-timeout", "1", "--observers", "1"});
+  ttvla::dds::Participant participant({.name = "test"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ASSERT_TRUE(commands.wait_for_matched(1, 30s));
+  ASSERT_TRUE(commands.write(start_command(15, "training", 1, 5)));
+  msg::EpisodeStatus s;
+  ASSERT_TRUE(final_status(statuses, 15, &s, 30s));
+  EXPECT_EQ(s.state(), msg::FAILED);
+  EXPECT_EQ(s.reason().to_string(), "a policy or 1 readers of observations did not join within 1 s");
+  auto realtime = start_command(16, "training", 1, 5);
+  realtime.mode(msg::REALTIME);
+  ASSERT_TRUE(commands.write(realtime));
+  ASSERT_TRUE(final_status(statuses, 16, &s, 30s));
+  EXPECT_EQ(s.reason().to_string(), "1 readers of observations did not join within 1 s");
+}
+
 TEST_F(SimServiceTest, MissingActionEndsTheEpisodeWithAReason) {
   Service sim("ttvla-sim", {"--action-timeout", "1"});
   ttvla::dds::Participant participant({.name = "silent-policy"});
