@@ -3,8 +3,8 @@
 // optionally perturbed DART-style so that the data shows recoveries (Perturbation below), or
 // the compact VLA's (--policy vla): DAgger-style rollouts, with the states the policy itself
 // reaches, its failures included, labelled by the expert (replanning from each state; a rollout
-// ends early when the object falls off the table or out of reach). Both feed behaviour cloning and the learned
-// progress estimator.
+// ends early when the object falls off the table or out of reach). Both feed behaviour cloning
+// and the learned progress estimator.
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>

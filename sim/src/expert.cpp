@@ -330,11 +330,13 @@ Action ScriptedExpert::act(const ExpertInput& in) {
     const double slack =
         0.5 * (in.gripper_opening_m - g.grasp_width) - 0.004 - (g.grasp_xy - g.object_centre.head<2>()).norm();
     const bool low = tp.z() < z_clear;
-    bool descend;
-    if (low || params_.descend_within_jaw_slack) descend = open_enough && xy_error <= std::max(params_.position_tolerance_m, slack) &&
-                       rot_error <= 2 * params_.rotation_tolerance_rad;
-    else descend = open_enough && xy_error <= params_.position_tolerance_m &&
-                   rot_error <= params_.rotation_tolerance_rad;
+    // Low, the open jaw's slack is what a grasp needs (rising to align would push the object).
+    const bool within_slack = low || params_.descend_within_jaw_slack;
+    const bool descend =
+        within_slack ? open_enough && xy_error <= std::max(params_.position_tolerance_m, slack) &&
+                           rot_error <= 2 * params_.rotation_tolerance_rad
+                     : open_enough && xy_error <= params_.position_tolerance_m &&
+                           rot_error <= params_.rotation_tolerance_rad;
     if (descend) {
       set_phase("descend");
       desired = Eigen::Vector3d(g.grasp_xy.x(), g.grasp_xy.y(), g.grasp_z);
