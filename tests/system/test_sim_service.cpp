@@ -1,5 +1,5 @@
-// ttvla-sim and ttvla-expert as separate processes: determinism across processes, the lockstep
-// timeout, bad episode commands, and a short expert episode through DDS.
+// ttvla-sim and ttvla-expert as separate processes: determinism across processes, the join and
+// lockstep timeouts, bad episode commands, and a short expert episode through DDS.
 #include <gtest/gtest.h>
 
 #include <chrono>

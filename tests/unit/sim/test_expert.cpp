@@ -1,5 +1,6 @@
 // Unit tests of the scripted expert on the physics cell: pick-and-place per shape, recovery from a
-// teleported or dropped object and from Robot Pose offsets, grasp-yaw choice and action limits.
+// teleported or dropped object and from Robot Pose offsets, grasp-yaw choice and action limits,
+// and labelling another policy's states (DAgger).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -137,8 +138,8 @@ TEST(Expert, ReplansWhenTheObjectLeavesTheGrasp) {
 }
 
 // DAgger labelling: another policy grasped the object while the expert was still approaching.
-// Replanning from the state, the expert's label is to keep the jaw closed and carry on (and it then
-// finishes the task); its plain phase machine would open the jaw and approach again.
+// Replanning from the state, the expert's label is to keep the jaw closed and carry on (and it
+// then finishes the task); its plain phase machine would open the jaw and approach again.
 TEST(Expert, ReplanningFromStateLiftsAnObjectAnotherPolicyGrasped) {
   for (const bool replan : {false, true}) {
     PhysicsWorld w;
