@@ -14,6 +14,7 @@
 #include <stdexcept>
 
 #include "commands.h"
+#include "demo_data.h"
 #include "ttvla/common/rng.h"
 #include "ttvla/policy/actor.h"
 #include "ttvla/sim/dataset.h"
@@ -21,15 +22,6 @@
 
 namespace ttvla::cli {
 namespace {
-
-const char* const kPhaseNames[] = {"approach", "descend", "close", "lift", "carry",
-                                   "lower", "release", "retreat", "done"};
-
-uint8_t phase_index(const std::string& phase) {
-  for (uint8_t i = 0; i < std::size(kPhaseNames); ++i)
-    if (phase == kPhaseNames[i]) return i;
-  return 255;
-}
 
 struct PerturbationOptions {
   double action_noise_m = 0.0;  // Gaussian, per step and axis, on the executed translation
@@ -112,10 +104,6 @@ struct CollectOptions {
 constexpr double kOffTableZM = -0.02;
 constexpr double kWorkspaceRadiusM = 0.3;
 
-// What a grasp tolerates (the open jaw is 7.5 cm; the objects 2-5 cm across the jaw).
-constexpr double kLabellingRotationToleranceRad = 0.08;
-constexpr double kLabellingCloseToleranceM = 0.008;
-
 bool object_out_of_reach(const Eigen::Vector3d& p) {
   return p.z() < kOffTableZM || p.head<2>().norm() > kWorkspaceRadiusM;
 }
@@ -161,14 +149,7 @@ void run_collect(const CollectOptions& o) {
     Rng mix_rng = Rng(seed).fork(11);
     // Labelling another policy's states, the expert re-derives its phase from them and asks for
     // the precision of a grasp, not of its own approach (expert.h).
-    sim::ExpertParams expert_params;
-    if (actor) {
-      expert_params.replan_from_state = true;
-      expert_params.descend_within_jaw_slack = true;
-      expert_params.rotation_tolerance_rad = kLabellingRotationToleranceRad;
-      expert_params.close_tolerance_m = kLabellingCloseToleranceM;
-    }
-    sim::ScriptedExpert expert(expert_params);
+    sim::ScriptedExpert expert(actor ? sim::labelling_expert_params() : sim::ExpertParams{});
     sim::DemoEpisode ep;
     ep.frame_width = fw;
     ep.frame_height = fh;
@@ -186,7 +167,7 @@ void run_collect(const CollectOptions& o) {
       const bool grasped = env.physics().object_grasped(0);
       s.stage = check.success ? 3 : (grasped && check.xy_distance_m <= check.xy_limit_m) ? 2 : grasped ? 1 : 0;
       const sim::Action label = expert.act(env.expert_input());
-      s.expert_phase = phase_index(expert.phase());
+      s.expert_phase = expert_phase_index(expert.phase());
       s.progress = static_cast<float>(env.staged_progress());
       sim::Action executed = label;
       if (actor && !(o.expert_mix > 0 && mix_rng.uniform() < o.expert_mix)) {

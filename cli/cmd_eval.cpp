@@ -61,11 +61,6 @@ struct EvalOptions {
   int shard_index = 0, shard_count = 1;  // this process runs episodes index % count == index
 };
 
-// The options as `ttvla eval` arguments, for the worker processes of --workers (all but --out,
-// --domain, --workers and the shard, which the caller sets per worker). Floats keep every digit
-// (std::to_string would turn --lr 1e-7 into 0.000000).
-std::string exact(double v);
-
 // An episode of a run: (task, arm, seed). --resume and the merge of workers match records by it.
 using EpisodeKey = std::tuple<std::string, std::string, uint64_t>;
 EpisodeKey key_of(const EpisodeRecord& r) { return {r.task, r.arm, r.seed}; }
@@ -83,12 +78,15 @@ int shard_of(size_t task_index, uint64_t trial, int trials, int shards) {
   return static_cast<int>((task_index * static_cast<size_t>(trials) + trial) % static_cast<size_t>(shards));
 }
 
+// A float as an argument, every digit kept (std::to_string would turn --lr 1e-7 into 0.000000).
 std::string exact(double v) {
   char text[32];
   std::snprintf(text, sizeof text, "%.9g", v);
   return text;
 }
 
+// The options as `ttvla eval` arguments, for the worker processes of --workers (all but --out,
+// --domain, --workers and the shard, which the caller sets per worker).
 std::vector<std::string> to_args(const EvalOptions& o) {
   std::vector<std::string> a = {"eval", "--catalog", o.files.catalog, "--tasks", o.files.tasks, "--policy", o.policy,
                                 "--suite", o.suite, "--trials", std::to_string(o.trials), "--seed", std::to_string(o.seed),

@@ -4,7 +4,6 @@
 // command and summary in the metadata), OUT.log.csv (loss curve), OUT.loss.png and OUT.train.json.
 #include <nlohmann/json.hpp>
 
-#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -33,9 +32,6 @@ struct TrainPolicyOptions {
   int max_idle_steps = 8;
   std::string init;  // start from these weights (fine-tuning) instead of a fresh initialisation
 };
-
-// Phase index of the scripted expert's "done" (cli/cmd_collect.cpp kPhaseNames): it holds still.
-constexpr uint8_t kExpertPhaseDone = 8;
 
 // Loads the demonstrations. An expert episode is finished in ~30 of its 160 steps and holds still
 // afterwards; only the first `max_idle_steps` of those frames are kept (< 0: all), or the
@@ -217,41 +213,6 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
 }
 
 }  // namespace
-
-void for_each_demo_episode(const std::vector<std::string>& dirs, int max_idle_steps, int* frame_w, int* frame_h,
-                           std::vector<std::string>* instructions, size_t* idle_dropped,
-                           const std::function<bool(const sim::DemoEpisodeInfo&)>& wanted,
-                           const std::function<void(const DemoVisit&)>& visit) {
-  for (const auto& dir : dirs) {
-    uint32_t fw = 0, fh = 0;
-    const auto infos = sim::read_demo_manifest(dir, &fw, &fh);
-    if (*frame_w == 0) *frame_w = static_cast<int>(fw), *frame_h = static_cast<int>(fh);
-    if (int(fw) != *frame_w || int(fh) != *frame_h)
-      throw std::invalid_argument("--data '" + dir + "': frames are " + std::to_string(fw) + "x" + std::to_string(fh) +
-                                  ", the other datasets' are " + std::to_string(*frame_w) + "x" +
-                                  std::to_string(*frame_h));
-    ProgressBar bar("episodes of " + dir, static_cast<int>(infos.size()));
-    int done = 0;
-    for (const auto& info : infos) {
-      bar.update(done++);
-      if (!wanted(info)) continue;
-      const std::string path = dir + "/" + info.file;
-      const sim::DemoEpisode ep = sim::read_demo_episode(path);
-      const auto known = std::find(instructions->begin(), instructions->end(), ep.instruction);
-      const int32_t instruction = static_cast<int32_t>(known - instructions->begin());
-      if (known == instructions->end()) instructions->push_back(ep.instruction);
-      std::vector<bool> keep(ep.steps.size(), true);
-      int idle = 0;
-      for (size_t t = 0; t < ep.steps.size(); ++t)
-        if (ep.steps[t].expert_phase == kExpertPhaseDone && max_idle_steps >= 0 && ++idle > max_idle_steps) {
-          keep[t] = false;
-          ++*idle_dropped;
-        }
-      visit({ep, path, instruction, std::move(keep)});
-    }
-    bar.update(done);
-  }
-}
 
 void add_train_command(CLI::App& app, int argc, char** argv) {
   CLI::App* train = app.add_subcommand("train", "train the shipped models from demonstrations");

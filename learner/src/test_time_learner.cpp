@@ -84,15 +84,18 @@ std::vector<Transition> ttrl_candidates(const std::vector<Transition>& batch, co
   std::vector<Transition> out;
   out.reserve(batch.size() * static_cast<size_t>(candidates));
   std::vector<std::array<uint8_t, kDims>> drawn(static_cast<size_t>(candidates));
+  std::array<double, kBins> prob{};
   for (size_t i = 0; i < batch.size(); ++i) {
     std::array<uint8_t, kDims> vote{};
     for (int d = 0; d < kDims; ++d) {
+      for (int k = 0; k < kBins; ++k)  // once per dimension: every candidate draws from them
+        prob[k] = std::exp(static_cast<double>(log_probs(static_cast<Eigen::Index>(i), d * kBins + k)));
       std::array<int, kBins> count{};
       for (int c = 0; c < candidates; ++c) {  // inverse CDF of softmax(logits_d)
         double u = rng.uniform(), cdf = 0;
         int k = 0;
         for (; k < kBins - 1; ++k) {
-          cdf += std::exp(static_cast<double>(log_probs(static_cast<Eigen::Index>(i), d * kBins + k)));
+          cdf += prob[k];
           if (u < cdf) break;
         }
         drawn[static_cast<size_t>(c)][d] = static_cast<uint8_t>(k);

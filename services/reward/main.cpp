@@ -65,8 +65,9 @@ int run_learned(const std::string& weights) {
   uint64_t published = 0, episode = 0, rejected = 0;
   int64_t last_step = -1;
   bool in_episode = false;
+  constexpr size_t kRememberedEpisodes = 64;
   std::vector<uint64_t> finished;  // recent episode ids (bounded), to reject their late samples
-  finished.reserve(65);
+  finished.reserve(kRememberedEpisodes + 1);
   auto reject = [&](const std::string& why) {
     ++rejected;
     spdlog::warn("observation (episode {}, step {}) rejected: {}", o.episode_id(), o.step(), why);
@@ -81,7 +82,7 @@ int run_learned(const std::string& weights) {
       }
       if (in_episode) {
         finished.push_back(episode);
-        if (finished.size() > 64) finished.erase(finished.begin());
+        if (finished.size() > kRememberedEpisodes) finished.erase(finished.begin());
       }
       try {
         estimator.reset(o.instruction().to_string());

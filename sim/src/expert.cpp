@@ -261,6 +261,15 @@ void ScriptedExpert::reset() {
   last_target_yaw_rad_ = 0.0;
 }
 
+ExpertParams labelling_expert_params() {
+  ExpertParams p;
+  p.replan_from_state = true;
+  p.descend_within_jaw_slack = true;
+  p.rotation_tolerance_rad = 0.08;
+  p.close_tolerance_m = 0.008;
+  return p;
+}
+
 const std::string& ScriptedExpert::phase() const { return phase_; }
 
 void ScriptedExpert::set_phase(const char* phase) {

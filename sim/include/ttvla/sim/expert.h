@@ -61,6 +61,10 @@ struct ExpertParams {
   double close_tolerance_m = 0.002;  // target this close to the grasp point (ee within 2.5x): close
 };
 
+// The expert as the labeller of another policy's rollouts (DAgger): replanning from the state, and
+// the tolerances of a grasp (the open jaw is 7.5 cm, the objects 2-5 cm across it).
+ExpertParams labelling_expert_params();
+
 class ScriptedExpert {
  public:
   explicit ScriptedExpert(const ExpertParams& params = {}) : ScriptedExpert(params, alignof(Eigen::Isometry3d)) {}
