@@ -20,7 +20,8 @@
 //              f32[7]    expert action (the label: what the expert wanted before noise)
 //              f32[3]    target object position (m, world) at o_t
 //              u8        stage at o_t: 0 reach, 1 grasped, 2 over receptacle, 3 placed (released on it)
-//              u8        expert phase index at o_t (see ScriptedExpert::phase names)
+//              u8        expert phase at o_t: 0 approach, 1 descend, 2 close, 3 lift, 4 carry,
+//                        5 lower, 6 release, 7 retreat, 8 done (ScriptedExpert::phase); 255 other
 //              f32       staged progress at o_t in [0, 1] (StagedProgress, sim/progress.h)
 //                        (version 2 only: the learned progress estimator's label)
 #pragma once
