@@ -74,11 +74,15 @@ double measure_record_fps(const std::vector<std::vector<uint8_t>>& frames, const
     const uint16_t observations = writer.add_channel(contract, dds::topic::kObservation, "cdr", {});
     const uint16_t images = writer.add_channel(image_schema, record::kImageTopic, "cdr", {});
     uint32_t sequence = 0;
+    std::vector<uint8_t> image_header;
     for (const auto& frame : frames) {
       const uint64_t now_ns = static_cast<uint64_t>(std::chrono::system_clock::now().time_since_epoch().count());
       writer.write(observations, sequence, now_ns, now_ns, frame.data(), frame.size());
-      const std::vector<uint8_t> image = record::raw_image_from_observation(frame.data(), frame.size(), now_ns);
-      writer.write(images, sequence++, now_ns, now_ns, image.data(), image.size());
+      const uint8_t* pixels = nullptr;
+      size_t pixel_bytes = 0;
+      if (!record::raw_image_header(frame.data(), frame.size(), now_ns, image_header, &pixels, &pixel_bytes))
+        throw std::logic_error("bench record: a rendered frame is no Observation");
+      writer.write(images, sequence++, now_ns, now_ns, image_header.data(), image_header.size(), pixels, pixel_bytes);
     }
     writer.close();
   }

@@ -11,9 +11,9 @@ PACKAGES=(
   # numeric, physics, assets, rendering
   libeigen3-dev libode-dev libassimp-dev libosmesa6-dev libopencv-dev
   # plumbing
-  libyaml-cpp-dev libspdlog-dev nlohmann-json3-dev libcli11-dev libzstd-dev zstd zlib1g-dev
+  libyaml-cpp-dev libspdlog-dev nlohmann-json3-dev libcli11-dev libzstd-dev zstd libisal-dev
   # tests and benchmarks
-  libgtest-dev libgmock-dev libbenchmark-dev python3
+  libgtest-dev libgmock-dev libbenchmark-dev python3 zlib1g-dev
   # deployment: the compose file is validated in the tests (docker itself is not needed); network
   # namespaces for the multi-host test; certificates for DDS Security
   docker-compose python3-yaml iproute2 openssl

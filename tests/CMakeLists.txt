@@ -17,7 +17,9 @@ function(ttvla_add_test_folder folder label)
 endfunction()
 
 ttvla_add_test_folder(unit/common unit ttvla_common)
-ttvla_add_test_folder(unit/mcap unit ttvla_mcap)
+# zlib's crc32 is the tests' independent reference for the writer's CRCs (ISA-L).
+find_package(ZLIB REQUIRED)
+ttvla_add_test_folder(unit/mcap unit ttvla_mcap ZLIB::ZLIB)
 ttvla_add_test_folder(unit/sim unit ttvla_sim zstd::libzstd_shared)
 if(TARGET ttvla_policy)
   ttvla_add_test_folder(unit/policy unit ttvla_policy opencv_imgproc)

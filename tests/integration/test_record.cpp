@@ -11,6 +11,8 @@
 #include <fstream>
 #include <mutex>
 
+#include <fastcdr/Cdr.h>
+#include <fastcdr/FastBuffer.h>
 #include <nlohmann/json.hpp>
 
 #include "ttvla/dds/endpoint.h"
@@ -168,6 +170,39 @@ TEST_F(Record, KeepsEverySampleBytesExactlyAndDescribesItsChannels) {
   }
   for (const auto& [topic, n] : next_step) EXPECT_EQ(n, 12u) << topic;
   EXPECT_NO_THROW(reader.verify());
+}
+
+TEST(CameraView, HeaderAndPixelsJoinToTheRawImageFoxgloveDecodes) {
+  const msg::Observation obs = make_observation(5, 3);
+  const std::vector<uint8_t> cdr = record::encode(obs);
+  // foxglove::RawImage serialised field by field here: time, frame_id, width, height, encoding,
+  // step, data.
+  std::vector<uint8_t> expected(64 + obs.pixels().size());
+  eprosima::fastcdr::FastBuffer buffer(reinterpret_cast<char*>(expected.data()), expected.size());
+  eprosima::fastcdr::Cdr out(buffer, eprosima::fastcdr::Cdr::LITTLE_ENDIANNESS, eprosima::fastcdr::Cdr::DDS_CDR);
+  out.serialize_encapsulation();
+  out << uint32_t{12} << uint32_t{345} << std::string("camera") << obs.width() << obs.height() << std::string("rgb8")
+      << obs.width() * 3;
+  out.serializeSequence(obs.pixels().data(), obs.pixels().size());
+  expected.resize(out.getSerializedDataLength());
+
+  std::vector<uint8_t> header;
+  const uint8_t* pixels = nullptr;
+  size_t pixel_bytes = 0;
+  ASSERT_TRUE(record::raw_image_header(cdr.data(), cdr.size(), 12'000'000'345ull, header, &pixels, &pixel_bytes));
+  EXPECT_GT(pixels, cdr.data());
+  EXPECT_LE(pixels + pixel_bytes, cdr.data() + cdr.size()) << "the pixels are the observation's own";
+  header.insert(header.end(), pixels, pixels + pixel_bytes);
+  EXPECT_EQ(header, expected);
+  EXPECT_EQ(record::raw_image_from_observation(cdr.data(), cdr.size(), 12'000'000'345ull), expected);
+
+  // A truncated observation, or one whose pixel count disagrees with its size, has no view.
+  EXPECT_FALSE(record::raw_image_header(cdr.data(), cdr.size() / 2, 0, header, &pixels, &pixel_bytes));
+  msg::Observation odd = obs;
+  odd.width(63);
+  const std::vector<uint8_t> odd_cdr = record::encode(odd);
+  EXPECT_FALSE(record::raw_image_header(odd_cdr.data(), odd_cdr.size(), 0, header, &pixels, &pixel_bytes));
+  EXPECT_TRUE(record::raw_image_from_observation(odd_cdr.data(), odd_cdr.size(), 0).empty());
 }
 
 TEST_F(Record, FastReplayHandsTypedReadersWhatWasRecordedInOrder) {

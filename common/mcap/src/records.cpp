@@ -4,7 +4,7 @@
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
-#include <zlib.h>
+#include <isa-l/crc.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -40,14 +40,10 @@ std::string hex32(uint32_t v) {
 }
 
 uint32_t crc32_update(uint32_t crc, const uint8_t* data, size_t n) {
-  // zlib takes uInt lengths: feed it at most 1 GiB at a time.
-  while (n > 0) {
-    const size_t step = std::min<size_t>(n, size_t(1) << 30);
-    crc = static_cast<uint32_t>(::crc32(crc, data, static_cast<uInt>(step)));
-    data += step;
-    n -= step;
-  }
-  return crc;
+  // ISA-L's gzip CRC is zlib's crc32 (same polynomial, reflection and pre/post inversion), folded
+  // with carry-less multiplies: ~9x zlib's speed here, and every recorded byte passes through it.
+  // It takes u64 lengths and a non-const pointer it does not write through.
+  return crc32_gzip_refl(crc, const_cast<uint8_t*>(data), n);
 }
 
 // ---- Encoding -------------------------------------------------------------------------------

@@ -44,7 +44,7 @@ constexpr uint64_t kMaxChunkUncompressedBytes = uint64_t(1) << 32;
 std::string opcode_name(uint8_t opcode);  // "Chunk (0x06)", "unknown (0x42)"
 std::string hex_bytes(const uint8_t* data, size_t n);  // "89 4d 43 ..."
 std::string hex32(uint32_t v);  // "0x1234abcd"
-uint32_t crc32_update(uint32_t crc, const uint8_t* data, size_t n);  // zlib's crc32: MCAP's CRC
+uint32_t crc32_update(uint32_t crc, const uint8_t* data, size_t n);  // MCAP's CRC-32 (zlib's crc32)
 inline uint32_t crc32_of(const uint8_t* data, size_t n) { return crc32_update(0, data, n); }
 
 // A malformed record. detail() is the message without the "mcap <path>: " prefix, so recover()

@@ -1,5 +1,6 @@
-// mcap::Writer: messages go into an in-memory chunk; a full chunk is compressed and written with
-// its message indexes; close() adds Data End, the summary and the footer (layout in mcap.h).
+// mcap::Writer: messages stream into the open chunk (through zstd as they arrive, or into a buffer
+// when uncompressed); a full chunk is written with its message indexes; close() adds Data End, the
+// summary and the footer (layout in mcap.h).
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -35,14 +36,20 @@ struct Writer::State {
   Statistics stats;
   std::vector<ChunkIndex> chunk_indexes;
 
-  // The open chunk: its uncompressed Message records, their index per channel (log time, offset in
-  // `chunk`), and its time range.
+  // The open chunk: the size and CRC of its uncompressed Message records, the records themselves
+  // (uncompressed chunks) or the zstd stream so far (`compressed[0, compressed_bytes)`), their
+  // index per channel (log time, offset in the uncompressed records) and its time range.
+  // Compressing as messages arrive, while their bytes are still in cache, costs one pass over
+  // them; the chunk is never held uncompressed.
+  uint64_t chunk_bytes = 0;
+  uint32_t chunk_crc = 0;
   std::vector<uint8_t> chunk;
+  std::vector<uint8_t> compressed;  // grows to the largest chunk's compressed size, never shrinks
+  size_t compressed_bytes = 0;
   std::map<uint16_t, std::vector<std::pair<uint64_t, uint64_t>>> chunk_message_index;
   uint64_t chunk_start_time_ns = 0, chunk_end_time_ns = 0;
 
-  std::vector<uint8_t> scratch;     // a record (or several) being encoded
-  std::vector<uint8_t> compressed;  // the open chunk, compressed
+  std::vector<uint8_t> scratch;  // a record (or several) being encoded
   std::unique_ptr<ZSTD_CCtx, ZstdCctxDeleter> cctx;
 
   ~State() {
@@ -98,19 +105,44 @@ struct Writer::State {
     stats.channel_count = static_cast<uint32_t>(channels.size());
   }
 
+  // Runs the chunk's zstd stream over `n` input bytes (`end`: and finishes the frame).
+  void compress(const uint8_t* data, size_t n, bool end) {
+    ZSTD_inBuffer in{data, n, 0};
+    while (true) {
+      const size_t room = ZSTD_compressBound(in.size - in.pos) + ZSTD_CStreamOutSize();
+      if (compressed.size() - compressed_bytes < room) compressed.resize(std::max(compressed_bytes + room, 2 * compressed.size()));
+      ZSTD_outBuffer out{compressed.data(), compressed.size(), compressed_bytes};
+      const size_t left = ZSTD_compressStream2(cctx.get(), &out, &in, end ? ZSTD_e_end : ZSTD_e_continue);
+      if (ZSTD_isError(left)) {
+        failed = true;  // the chunk's stream is broken; what is on disk stays readable
+        throw McapError(where() + "zstd compression of a chunk failed: " + ZSTD_getErrorName(left));
+      }
+      compressed_bytes = out.pos;
+      if (end ? left == 0 : in.pos == in.size) return;
+    }
+  }
+
+  // Appends uncompressed records to the open chunk.
+  void append_to_chunk(const uint8_t* data, size_t n) {
+    if (n == 0) return;
+    chunk_crc = crc32_update(chunk_crc, data, n);
+    chunk_bytes += n;
+    if (options.compress)
+      compress(data, n, false);
+    else
+      chunk.insert(chunk.end(), data, data + n);
+  }
+
   // Writes the open chunk and its message indexes; no-op when it holds no message.
   void close_chunk() {
-    if (chunk.empty()) return;
-    const uint32_t crc = crc32_of(chunk.data(), chunk.size());
+    if (chunk_bytes == 0) return;
     const uint8_t* records = chunk.data();
     size_t records_size = chunk.size();
     const std::string compression = options.compress ? "zstd" : "";
     if (options.compress) {
-      compressed.resize(ZSTD_compressBound(chunk.size()));
-      const size_t n = ZSTD_compress2(cctx.get(), compressed.data(), compressed.size(), chunk.data(), chunk.size());
-      if (ZSTD_isError(n)) throw McapError(where() + "zstd compression of a chunk failed: " + ZSTD_getErrorName(n));
+      compress(nullptr, 0, true);
       records = compressed.data();
-      records_size = n;
+      records_size = compressed_bytes;
     }
 
     ChunkIndex index;
@@ -119,7 +151,7 @@ struct Writer::State {
     index.chunk_start_offset = offset;
     index.compression = compression;
     index.compressed_size = records_size;
-    index.uncompressed_size = chunk.size();
+    index.uncompressed_size = chunk_bytes;
 
     // The Chunk record: its fixed fields here, the (large) records written straight from their buffer.
     const uint64_t content_length = 8 + 8 + 8 + 4 + (4 + compression.size()) + 8 + records_size;
@@ -129,8 +161,8 @@ struct Writer::State {
     e.u64(content_length);
     e.u64(chunk_start_time_ns);
     e.u64(chunk_end_time_ns);
-    e.u64(chunk.size());
-    e.u32(crc);
+    e.u64(chunk_bytes);
+    e.u32(chunk_crc);
     e.string(compression);
     e.u64(records_size);
     emit(scratch);
@@ -160,6 +192,9 @@ struct Writer::State {
     chunk_indexes.push_back(std::move(index));
     stats.chunk_count = static_cast<uint32_t>(chunk_indexes.size());
     chunk.clear();
+    chunk_bytes = 0;
+    chunk_crc = 0;
+    compressed_bytes = 0;
   }
 };
 
@@ -181,7 +216,7 @@ Writer::Writer(const std::string& path, WriterOptions options) : state_(std::mak
   }
   s.fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (s.fd < 0) throw McapError(s.where() + "cannot create: " + std::strerror(errno));
-  s.chunk.reserve(std::min<size_t>(s.options.chunk_size_bytes, size_t(64) << 20) + 1024);
+  if (!s.options.compress) s.chunk.reserve(std::min<size_t>(s.options.chunk_size_bytes, size_t(64) << 20) + 1024);
   s.scratch.clear();
   Encoder e(s.scratch);
   e.raw(kMagic, kMagicBytes);
@@ -248,27 +283,36 @@ uint16_t Writer::add_channel(const Channel& channel) {
 
 void Writer::write(uint16_t channel_id, uint32_t sequence, uint64_t log_time_ns, uint64_t publish_time_ns,
                    const uint8_t* data, size_t size) {
+  write(channel_id, sequence, log_time_ns, publish_time_ns, data, size, nullptr, 0);
+}
+
+void Writer::write(uint16_t channel_id, uint32_t sequence, uint64_t log_time_ns, uint64_t publish_time_ns,
+                   const uint8_t* head, size_t head_size, const uint8_t* tail, size_t tail_size) {
   State& s = *state_;
   s.check_open("write()");
   if (s.channels.count(channel_id) == 0)
     throw std::invalid_argument(s.where() + "write() on unknown channel id " + std::to_string(channel_id));
-  if (size > 0 && data == nullptr) throw std::invalid_argument(s.where() + "write() with null data of non-zero size");
+  if ((head_size > 0 && head == nullptr) || (tail_size > 0 && tail == nullptr))
+    throw std::invalid_argument(s.where() + "write() with null data of non-zero size");
 
-  if (s.chunk.empty()) {
+  if (s.chunk_bytes == 0) {
     s.chunk_start_time_ns = s.chunk_end_time_ns = log_time_ns;
   } else {
     s.chunk_start_time_ns = std::min(s.chunk_start_time_ns, log_time_ns);
     s.chunk_end_time_ns = std::max(s.chunk_end_time_ns, log_time_ns);
   }
-  s.chunk_message_index[channel_id].emplace_back(log_time_ns, s.chunk.size());
-  Encoder e(s.chunk);
+  s.chunk_message_index[channel_id].emplace_back(log_time_ns, s.chunk_bytes);
+  s.scratch.clear();
+  Encoder e(s.scratch);
   e.u8(kMessage);
-  e.u64(kMessageHeaderBytes + size);
+  e.u64(kMessageHeaderBytes + head_size + tail_size);
   e.u16(channel_id);
   e.u32(sequence);
   e.u64(log_time_ns);
   e.u64(publish_time_ns);
-  e.raw(data, size);
+  s.append_to_chunk(s.scratch.data(), s.scratch.size());
+  s.append_to_chunk(head, head_size);
+  s.append_to_chunk(tail, tail_size);
 
   Statistics& st = s.stats;
   if (st.message_count == 0) {
@@ -280,7 +324,7 @@ void Writer::write(uint16_t channel_id, uint32_t sequence, uint64_t log_time_ns,
   ++st.message_count;
   ++st.channel_message_counts[channel_id];
 
-  if (s.chunk.size() >= s.options.chunk_size_bytes) s.close_chunk();
+  if (s.chunk_bytes >= s.options.chunk_size_bytes) s.close_chunk();
 }
 
 void Writer::flush() {

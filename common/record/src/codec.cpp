@@ -198,18 +198,42 @@ nlohmann::json to_json(const dds::TopicSpec& spec, const uint8_t* bytes, size_t 
   throw std::invalid_argument("no JSON form for type " + type + " (topic " + spec.topic + ")");
 }
 
-std::vector<uint8_t> raw_image_from_observation(const uint8_t* observation_cdr, size_t size, uint64_t stamp_ns) {
-  msg::Observation obs;
-  if (!decode(observation_cdr, size, obs)) return {};
-  const uint32_t step_bytes = obs.width() * 3;
-  std::vector<uint8_t> bytes(64 + obs.pixels().size());
-  eprosima::fastcdr::FastBuffer buffer(reinterpret_cast<char*>(bytes.data()), bytes.size());
+bool raw_image_header(const uint8_t* observation_cdr, size_t size, uint64_t stamp_ns, std::vector<uint8_t>& header,
+                      const uint8_t** pixels, size_t* pixel_bytes) {
+  // Reads the Observation's fields up to its pixels in IDL order (no copy of the frame), then
+  // writes RawImage's fields up to its pixels; the pixel sequence is the last field of both.
+  uint16_t schema_version = 0;
+  uint64_t episode_id = 0, capture_ns = 0;
+  uint32_t step = 0, width = 0, height = 0, count = 0;
+  std::string instruction;
+  try {
+    eprosima::fastcdr::FastBuffer in(reinterpret_cast<char*>(const_cast<uint8_t*>(observation_cdr)), size);
+    eprosima::fastcdr::Cdr cdr(in, eprosima::fastcdr::Cdr::DEFAULT_ENDIAN, eprosima::fastcdr::Cdr::DDS_CDR);
+    cdr.read_encapsulation();
+    cdr >> schema_version >> episode_id >> step >> capture_ns >> instruction >> width >> height >> count;
+    const auto* first = reinterpret_cast<const uint8_t*>(cdr.getCurrentPosition());
+    if (count != uint64_t{width} * height * 3 || count > size - static_cast<size_t>(first - observation_cdr)) return false;
+    *pixels = first;
+    *pixel_bytes = count;
+  } catch (const eprosima::fastcdr::exception::Exception&) {
+    return false;
+  }
+  header.resize(128);
+  eprosima::fastcdr::FastBuffer buffer(reinterpret_cast<char*>(header.data()), header.size());
   eprosima::fastcdr::Cdr cdr(buffer, eprosima::fastcdr::Cdr::LITTLE_ENDIANNESS, eprosima::fastcdr::Cdr::DDS_CDR);
   cdr.serialize_encapsulation();
   cdr << static_cast<uint32_t>(stamp_ns / 1000000000ULL) << static_cast<uint32_t>(stamp_ns % 1000000000ULL);
-  cdr << std::string("camera") << obs.width() << obs.height() << std::string("rgb8") << step_bytes;
-  cdr.serializeSequence(obs.pixels().data(), obs.pixels().size());
-  bytes.resize(cdr.getSerializedDataLength());
+  cdr << std::string("camera") << width << height << std::string("rgb8") << width * 3 << count;
+  header.resize(cdr.getSerializedDataLength());
+  return true;
+}
+
+std::vector<uint8_t> raw_image_from_observation(const uint8_t* observation_cdr, size_t size, uint64_t stamp_ns) {
+  std::vector<uint8_t> bytes;
+  const uint8_t* pixels = nullptr;
+  size_t pixel_bytes = 0;
+  if (!raw_image_header(observation_cdr, size, stamp_ns, bytes, &pixels, &pixel_bytes)) return {};
+  bytes.insert(bytes.end(), pixels, pixels + pixel_bytes);
   return bytes;
 }
 

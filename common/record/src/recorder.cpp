@@ -1,6 +1,6 @@
-// Recorder: raw DDS readers hand each sample's bytes to a queue (a copy, nothing else, so the
-// DDS threads that also feed the services are never held up by compression or disk); one
-// writer thread turns the queue into MCAP messages.
+// Recorder: raw DDS readers hand each sample's bytes to a queue (a copy into a reused buffer,
+// nothing else, so the DDS threads that also feed the services are never held up by compression
+// or disk); one writer thread turns the queue into MCAP messages.
 #include "ttvla/record/record.h"
 
 #include <sys/resource.h>
@@ -50,10 +50,15 @@ struct Recorder::Impl {
   std::condition_variable drained;
   std::deque<Item> queue;
   size_t queued_bytes = 0;
+  // Buffers of written items, kept for the next samples: a camera frame is ~1 MB, and a fresh
+  // allocation of that size costs page faults on every sample.
+  std::vector<std::vector<uint8_t>> spare_buffers;
+  static constexpr size_t kSpareBuffers = 16;
+  std::vector<uint8_t> image_header;  // the writer thread's camera-view header
   bool stopping = false;
   uint64_t flush_requests = 0, flushes_done = 0;
   std::vector<TopicCounts> counts;  // per spec
-  uint64_t images_written = 0;
+  std::atomic<uint64_t> images_written{0};  // counted by the writer thread, read by counts()
   std::atomic<uint64_t> bytes_written{0};  // the writer's count, published by the writer thread
 
   std::vector<std::unique_ptr<dds::RawReader>> readers;
@@ -75,6 +80,10 @@ struct Recorder::Impl {
         spdlog::warn("record: the writer is behind by {} MiB: dropping {} samples (counted)", queued_bytes >> 20,
                      specs[topic_index].topic);
       return;
+    }
+    if (!spare_buffers.empty()) {
+      item.bytes = std::move(spare_buffers.back());
+      spare_buffers.pop_back();
     }
     item.bytes.assign(sample.bytes, sample.bytes + sample.size);
     queued_bytes += sample.size;
@@ -99,6 +108,7 @@ struct Recorder::Impl {
         bytes_written = writer.bytes_written();
         lock.lock();
         ++counts[item.topic_index].written;
+        if (spare_buffers.size() < kSpareBuffers) spare_buffers.push_back(std::move(item.bytes));
       }
       if (flush_requests > flushes_done) {
         const uint64_t target = flush_requests;
@@ -117,9 +127,11 @@ struct Recorder::Impl {
                  item.bytes.size());
     if (image_channel != 0 && specs[item.topic_index].topic == dds::topic::kObservation) {
       // The frame's capture time is the observation's publish time (both CLOCK_REALTIME here).
-      const std::vector<uint8_t> image = raw_image_from_observation(item.bytes.data(), item.bytes.size(), item.publish_time_ns);
-      if (!image.empty()) {
-        writer.write(image_channel, item.sequence, item.log_time_ns, item.publish_time_ns, image.data(), image.size());
+      const uint8_t* pixels = nullptr;
+      size_t pixel_bytes = 0;
+      if (raw_image_header(item.bytes.data(), item.bytes.size(), item.publish_time_ns, image_header, &pixels, &pixel_bytes)) {
+        writer.write(image_channel, item.sequence, item.log_time_ns, item.publish_time_ns, image_header.data(),
+                     image_header.size(), pixels, pixel_bytes);
         ++images_written;
       }
     }

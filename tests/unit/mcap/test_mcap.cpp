@@ -49,6 +49,7 @@ T load(const std::vector<uint8_t>& bytes, size_t offset) {
   return v;
 }
 
+// zlib's crc32: a CRC-32 independent of the writer's (ISA-L).
 uint32_t crc_of(const std::vector<uint8_t>& bytes, size_t begin, size_t end) {
   return static_cast<uint32_t>(::crc32(0, bytes.data() + begin, static_cast<uInt>(end - begin)));
 }
@@ -231,6 +232,35 @@ TEST_F(Mcap, WritingTheSameCallsGivesByteIdenticalFiles) {
   const std::vector<uint8_t> bytes_a = read_bytes(a);
   EXPECT_GT(bytes_a.size(), 1000u);
   EXPECT_EQ(bytes_a, read_bytes(b));
+}
+
+TEST_P(McapRoundTrip, AMessageWrittenInTwoPartsIsTheJoinedMessage) {
+  // The recorder writes a camera view as its header plus pixels that stay in the observation.
+  WriterOptions options;
+  options.compress = GetParam();
+  options.chunk_size_bytes = 3000;
+  std::vector<uint8_t> payload(5000);
+  for (size_t i = 0; i < payload.size(); ++i) payload[i] = static_cast<uint8_t>(i * 7 + i / 256);
+  const std::string tag = GetParam() ? "_zstd.mcap" : "_raw.mcap";
+  const std::string joined = scratch("joined" + tag), parts = scratch("parts" + tag);
+  for (const std::string& path : {joined, parts}) {
+    Writer writer(path, options);
+    const uint16_t channel = writer.add_channel(0, "/camera", "cdr");
+    for (uint32_t i = 0; i < 4; ++i) {
+      const size_t split = 37 * i;  // 0: all in the tail
+      if (path == joined)
+        writer.write(channel, i, 10 + i, 10 + i, payload.data(), payload.size());
+      else
+        writer.write(channel, i, 10 + i, 10 + i, payload.data(), split, payload.data() + split, payload.size() - split);
+    }
+    writer.close();
+  }
+  EXPECT_EQ(read_bytes(joined), read_bytes(parts));
+  Reader reader(parts);
+  EXPECT_NO_THROW(reader.verify());
+  MessageView m;
+  ASSERT_TRUE(reader.next(m));
+  EXPECT_EQ(std::vector<uint8_t>(m.data, m.data + m.size), payload);
 }
 
 TEST_F(Mcap, LayoutFollowsTheSpecMagicsDataEndFooterAndSummaryCrc) {

@@ -154,6 +154,10 @@ class Writer {
   // std::invalid_argument for an unknown channel.
   void write(uint16_t channel_id, uint32_t sequence, uint64_t log_time_ns, uint64_t publish_time_ns,
              const uint8_t* data, size_t size);
+  // The same for a message whose bytes are `head` followed by `tail`, without joining them first
+  // (a camera view whose pixels stay where they are).
+  void write(uint16_t channel_id, uint32_t sequence, uint64_t log_time_ns, uint64_t publish_time_ns,
+             const uint8_t* head, size_t head_size, const uint8_t* tail, size_t tail_size);
   // Closes the open chunk (compressed, with its message indexes) and hands it to the OS (write(2),
   // no user-space buffer), so a process killed after this loses nothing written before; with
   // sync_on_flush also fdatasync(2).

@@ -61,6 +61,11 @@ nlohmann::json to_json(const dds::TopicSpec& spec, const uint8_t* bytes, size_t 
 // A foxglove::RawImage (rgb8) message for the Observation in `observation_cdr`, stamped with the
 // capture time `stamp_ns`; empty when the bytes are no Observation.
 std::vector<uint8_t> raw_image_from_observation(const uint8_t* observation_cdr, size_t size, uint64_t stamp_ns);
+// The same message in two parts, without copying the frame: `header` gets its bytes up to the
+// pixels, and `pixels` points at the frame inside `observation_cdr`, which ends the message.
+// Returns false when the bytes are no Observation (or its pixel count is not width * height * 3).
+bool raw_image_header(const uint8_t* observation_cdr, size_t size, uint64_t stamp_ns, std::vector<uint8_t>& header,
+                      const uint8_t** pixels, size_t* pixel_bytes);
 
 // The metadata above for a topic's endpoints in this participant.
 std::map<std::string, std::string> channel_metadata(const dds::Participant& participant, const dds::TopicSpec& spec);
