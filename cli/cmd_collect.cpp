@@ -96,6 +96,7 @@ struct CollectOptions {
   std::string weights = policy::default_model_path();
   float temperature = 1.0f;
   double expert_mix = 0.0;  // --policy vla: per-step probability that the expert's action runs (DAgger's beta)
+  double approach_gain = 1.0;  // the expert's (sim::ExpertParams::approach_gain), acting or labelling
 };
 
 // Past these the target object has fallen off the table or been knocked out of the workspace
@@ -120,6 +121,7 @@ void run_collect(const CollectOptions& o) {
   if (o.perturb.push_m < 0 || o.perturb.push_m > 0.04) throw std::invalid_argument("--push-size must be in [0, 0.04] m");
   if (o.perturb.wander_prob < 0 || o.perturb.wander_prob > 1) throw std::invalid_argument("--wander must be in [0, 1]");
   if (o.perturb.wander_max_steps < 4 || o.perturb.wander_max_steps > 80) throw std::invalid_argument("--wander-steps must be in [4, 80]");
+  if (!(o.approach_gain >= 0.1 && o.approach_gain <= 1)) throw std::invalid_argument("--approach-gain must be in [0.1, 1]");
   if (o.expert_mix < 0 || o.expert_mix > 1) throw std::invalid_argument("--expert-mix must be in [0, 1]");
   if (o.expert_mix > 0 && o.policy != "vla") throw std::invalid_argument("--expert-mix needs --policy vla");
   const sim::Catalog catalog = sim::load_catalog(o.files.catalog);
@@ -149,7 +151,9 @@ void run_collect(const CollectOptions& o) {
     Rng mix_rng = Rng(seed).fork(11);
     // Labelling another policy's states, the expert re-derives its phase from them and asks for
     // the precision of a grasp, not of its own approach (expert.h).
-    sim::ScriptedExpert expert(actor ? sim::labelling_expert_params() : sim::ExpertParams{});
+    sim::ExpertParams expert_params = actor ? sim::labelling_expert_params() : sim::ExpertParams{};
+    expert_params.approach_gain = o.approach_gain;
+    sim::ScriptedExpert expert(expert_params);
     sim::DemoEpisode ep;
     ep.frame_width = fw;
     ep.frame_height = fh;
@@ -228,6 +232,10 @@ void add_collect_command(CLI::App& app) {
   cmd->add_option("--temperature", opts->temperature, "--policy vla: sampling temperature")->capture_default_str();
   cmd->add_option("--expert-mix", opts->expert_mix,
                   "--policy vla: probability per step that the expert's action runs instead (DAgger's beta)")
+      ->capture_default_str();
+  cmd->add_option("--approach-gain", opts->approach_gain,
+                  "share of the remaining xy error the expert's approach closes per step (1: at once; 0.5: "
+                  "slowing near the object, more frames of fine alignment)")
       ->capture_default_str();
   cmd->callback([opts] { run_collect(*opts); });
 }

@@ -365,6 +365,7 @@ Action ScriptedExpert::act(const ExpertInput& in) {
         const double obstacle_top = obstacle_top_near_path(in, tp.head<2>(), g.object_centre.head<2>(), 0.05);
         const double z_travel = std::max(z_pre, obstacle_top + robot::kTipBelowGraspM + kTipAboveTopM);
         desired = Eigen::Vector3d(g.grasp_xy.x(), g.grasp_xy.y(), xy_error > 0.05 ? z_travel : z_pre);
+        desired.head<2>() = tp.head<2>() + params_.approach_gain * (g.grasp_xy - tp.head<2>());
         desired_rotation = grasp_rotation;
       }
     }

@@ -3,6 +3,7 @@
 // or disk); one writer thread turns the queue into MCAP messages.
 #include "ttvla/record/record.h"
 
+#include <sched.h>
 #include <sys/resource.h>
 #include <sys/syscall.h>
 #include <unistd.h>
@@ -64,6 +65,7 @@ struct Recorder::Impl {
   std::vector<std::unique_ptr<dds::RawReader>> readers;
   std::thread thread;
   bool stopped = false;
+  bool writer_idle = false, idle_failure_logged = false;  // the writer thread's own
 
   Impl(const std::string& p, RecorderOptions o) : path(p), options(std::move(o)), writer(p, options.mcap) {}
 
@@ -91,6 +93,18 @@ struct Recorder::Impl {
     wake.notify_one();
   }
 
+  // SCHED_IDLE on (the writer is ahead) or off (SCHED_OTHER at its nice value) for this thread.
+  void set_writer_idle(bool idle) {
+    if (idle == writer_idle) return;
+    const sched_param param{};
+    if (sched_setscheduler(0, idle ? SCHED_IDLE : SCHED_OTHER, &param) == 0) {
+      writer_idle = idle;
+    } else if (!idle_failure_logged) {
+      idle_failure_logged = true;
+      spdlog::warn("record: cannot change the writer thread's scheduling policy: {}", std::strerror(errno));
+    }
+  }
+
   void write_loop() {
     // Compression and disk writes give way to the control loop: this thread runs at a lower
     // priority and uses what the services leave, its queue absorbing the bursts.
@@ -103,8 +117,13 @@ struct Recorder::Impl {
         Item item = std::move(queue.front());
         queue.pop_front();
         queued_bytes -= item.bytes.size();
+        const bool ahead = !stopping && flush_requests == flushes_done && queued_bytes < options.catch_up_bytes;
         lock.unlock();
+        // Idle only while the lock is free: a starved thread holding it would stall the DDS
+        // threads that queue samples.
+        if (options.idle_while_ahead) set_writer_idle(ahead);
         write_item(item);
+        set_writer_idle(false);
         bytes_written = writer.bytes_written();
         lock.lock();
         ++counts[item.topic_index].written;

@@ -217,6 +217,34 @@ TEST(Expert, ActionsObeyPerStepLimits) {
   EXPECT_TRUE(r.placed);
 }
 
+TEST(Expert, AGentlerApproachGainStillPlacesAndAlignsOverMoreSteps) {
+  // Counts the approach steps that end within 3 cm of the grasp point but not yet aligned: the
+  // frames of fine alignment a demonstration holds.
+  const auto fine_alignment_steps = [](double gain, bool& placed) {
+    PhysicsWorld w;
+    ExpertParams params;
+    params.approach_gain = gain;
+    ScriptedExpert expert(params);
+    set_up(w, make_object(CollisionShape::Kind::Box, 0.04, 0.1, 0.05), 0.075, -0.045, M_PI / 4);
+    int steps = 0;
+    run(w, expert, 80, [&](int) {
+      if (expert.phase() == "approach") {
+        const ExpertInput in = observe_world(w);
+        const double xy_error = (in.ee_target.translation().head<2>() - in.object_pose.translation().head<2>()).norm();
+        steps += xy_error < 0.03 && xy_error > 0.004;
+      }
+    });
+    placed = w.object_placed_on(0, 0);
+    return steps;
+  };
+  bool placed_at_once = false, placed_gently = false;
+  const int at_once = fine_alignment_steps(1.0, placed_at_once);
+  const int gently = fine_alignment_steps(0.5, placed_gently);
+  EXPECT_TRUE(placed_at_once);
+  EXPECT_TRUE(placed_gently);
+  EXPECT_GE(gently, at_once + 2) << "gain 0.5 takes more, smaller steps near the object";
+}
+
 TEST(Expert, GraspsAcrossTheNarrowSide) {
   PhysicsWorld w;
   ScriptedExpert expert;

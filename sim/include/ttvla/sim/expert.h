@@ -46,6 +46,12 @@ struct ExpertParams {
   double max_rotation_step_rad = 0.4;
   double position_tolerance_m = 0.004;
   double rotation_tolerance_rad = 0.05;
+  // Share of the remaining xy error the approach above the object closes per step (then clamped
+  // to max_step_m). 1 closes it at once; below 1 the approach slows as it nears the grasp point,
+  // so a demonstration holds several frames of fine alignment whose labels are proportional to
+  // the error, instead of one exact final step (a learner that misjudges the error by a
+  // centimetre then moves by half a centimetre too much, not by a full step).
+  double approach_gain = 1.0;
   // When another policy acts and the expert only labels (DAgger), the state can contradict the
   // phase: the policy grasped the object during the approach, or still holds it after the
   // expert's release. On: each step first re-derives the phase from such states (a grasp means

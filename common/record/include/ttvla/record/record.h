@@ -107,6 +107,12 @@ struct RecorderOptions {
   size_t queue_limit_bytes = size_t{512} << 20;
   // The writer thread's nice value (0: the process's): compression yields to the control loop.
   int writer_nice = 10;
+  // While its queue holds less than `catch_up_bytes`, the writer runs SCHED_IDLE: compression
+  // takes only CPU time nothing else wants, and the queue absorbs the loop's busy stretches.
+  // Past it, and while stopping or flushing, it runs at writer_nice again so that it catches up
+  // rather than drops.
+  bool idle_while_ahead = true;
+  size_t catch_up_bytes = size_t{64} << 20;
 };
 
 struct TopicCounts {
