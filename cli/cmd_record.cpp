@@ -90,11 +90,13 @@ void run_record(const RecordOptions& o) {
   options.topics = split_list(o.topics);
   options.images = !o.no_images;
   options.mcap.zstd_level = o.zstd_level;
+  options.idle_while_ahead = o.priority == "low";
   // Recording yields to the control loop: the participant and the recorder are made on a thread
   // of lower priority, so every thread they start (DDS receive and event threads, the writer)
   // inherits it; this thread, and the child it starts, keep the caller's. Low (nice 10) still
-  // reads promptly; idle (SCHED_IDLE) runs only on CPU time nothing else wants, and can miss a
-  // writer's last samples when it exits before they were read.
+  // reads promptly, and compresses SCHED_IDLE while its queue is short (RecorderOptions); idle
+  // (SCHED_IDLE throughout) runs only on CPU time nothing else wants, and can miss a writer's
+  // last samples when it exits before they were read.
   std::unique_ptr<dds::Participant> participant_holder;
   std::unique_ptr<record::Recorder> recorder_holder;
   std::exception_ptr failure;
@@ -300,7 +302,8 @@ void add_record_commands(CLI::App& app) {
   record->add_option("--duration", record_options.duration_s, "stop after this many seconds (no COMMAND)");
   record->add_option("--zstd-level", record_options.zstd_level, "chunk compression level")->capture_default_str()->check(CLI::Range(1, 19));
   record->add_option("--priority", record_options.priority,
-                     "the recorder's CPU priority: low (nice 10), idle (only CPU time nothing else wants; can miss "
+                     "the recorder's CPU priority: low (nice 10, compression only on idle CPU while it keeps up), idle "
+                     "(all of it only on CPU time nothing else wants; can miss "
                      "the last samples of a writer that exits at once), normal; the command keeps yours")
       ->capture_default_str()->check(CLI::IsMember({"idle", "low", "normal"}));
   record->add_option("command", record_options.command, "command to record (after --), e.g. -- ttvla eval ...");

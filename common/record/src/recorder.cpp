@@ -123,7 +123,7 @@ struct Recorder::Impl {
         // threads that queue samples.
         if (options.idle_while_ahead) set_writer_idle(ahead);
         write_item(item);
-        set_writer_idle(false);
+        if (options.idle_while_ahead) set_writer_idle(false);
         bytes_written = writer.bytes_written();
         lock.lock();
         ++counts[item.topic_index].written;

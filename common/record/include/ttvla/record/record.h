@@ -110,7 +110,7 @@ struct RecorderOptions {
   // While its queue holds less than `catch_up_bytes`, the writer runs SCHED_IDLE: compression
   // takes only CPU time nothing else wants, and the queue absorbs the loop's busy stretches.
   // Past it, and while stopping or flushing, it runs at writer_nice again so that it catches up
-  // rather than drops.
+  // rather than drops. Off for a recorder that runs SCHED_IDLE as a whole (or should not yield).
   bool idle_while_ahead = true;
   size_t catch_up_bytes = size_t{64} << 20;
 };
