@@ -354,7 +354,11 @@ TEST(McapCli, CorruptRecordingIsAnErrorNamingWhatFailedNeverACrash) {
   const CommandResult verify = run(kBin + " mcap verify " + corrupt);
   EXPECT_EQ(verify.status, 1) << verify.output;
   EXPECT_NE(verify.output.find(corrupt), std::string::npos) << verify.output;
-  EXPECT_NE(verify.output.find("CRC"), std::string::npos) << verify.output;
+  // The flipped byte lies in a compressed chunk: zstd may catch it first, or the chunk's CRC.
+  const bool says_what = verify.output.find("CRC") != std::string::npos ||
+                         verify.output.find("zstd: Data corruption") != std::string::npos;
+  EXPECT_TRUE(says_what) << verify.output;
+  EXPECT_NE(verify.output.find("offset"), std::string::npos) << "names where: " << verify.output;
   const CommandResult diff = run(kBin + " mcap diff " + kGolden + " " + corrupt);
   EXPECT_EQ(diff.status, 1) << "an error, not a crash: " << diff.output;
   const CommandResult not_mcap = run(kBin + " mcap info " + std::string(TTVLA_SOURCE_DIR) + "/README.md");
