@@ -237,11 +237,15 @@ void run_eval(const EvalOptions& o) {
     }
     return restarted;
   };
+  // How long services may take to join before the run gives up. Local ones need seconds, but
+  // under DDS Security on a loaded 2-core machine (the test suite) their handshakes took over
+  // 30 s; the sim's own --join-timeout is 60 s.
+  constexpr int kLocalJoinS = 60, kExternalJoinS = 120;
   // The TT-VLA arm starts once the learner reads commands (sim + inference + learner) and the
   // reward service publishes progress.
   auto wait_for_arm_services = [&](std::vector<std::unique_ptr<ChildProcess>>& group) {
     arm_services_now = &group;
-    const int wait_s = o.estimator == "external" || external ? 120 : 30;
+    const int wait_s = o.estimator == "external" || external ? kExternalJoinS : kLocalJoinS;
     const auto deadline = Clock::now() + std::chrono::seconds(wait_s);
     // External services: the learner's readiness is not visible from here; the warm-up episode
     // below absorbs a learner that is still matching.
@@ -260,7 +264,7 @@ void run_eval(const EvalOptions& o) {
   // which reads commands too.
   const size_t command_readers = external && o.policy == "vla" ? 2 : 1;
   auto wait_for_sim_and_policy = [&] {
-    const int join_s = external ? 120 : 30;
+    const int join_s = external ? kExternalJoinS : kLocalJoinS;
     const auto discovery_deadline = Clock::now() + std::chrono::seconds(join_s);
     // Every local service has said it is ready (a restarted one anew: its old reader of commands
     // may still count until its lease ends). The sim gives a policy a bounded time to match once
