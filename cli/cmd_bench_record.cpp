@@ -78,11 +78,8 @@ double measure_record_fps(const std::vector<std::vector<uint8_t>>& frames, const
     for (const auto& frame : frames) {
       const uint64_t now_ns = static_cast<uint64_t>(std::chrono::system_clock::now().time_since_epoch().count());
       writer.write(observations, sequence, now_ns, now_ns, frame.data(), frame.size());
-      const uint8_t* pixels = nullptr;
-      size_t pixel_bytes = 0;
-      if (!record::raw_image_header(frame.data(), frame.size(), now_ns, image_header, &pixels, &pixel_bytes))
+      if (!record::write_camera_view(writer, images, sequence++, now_ns, now_ns, frame.data(), frame.size(), image_header))
         throw std::logic_error("bench record: a rendered frame is no Observation");
-      writer.write(images, sequence++, now_ns, now_ns, image_header.data(), image_header.size(), pixels, pixel_bytes);
     }
     writer.close();
   }

@@ -364,8 +364,11 @@ Action ScriptedExpert::act(const ExpertInput& in) {
         // Travel above the obstacles, then come down over the object.
         const double obstacle_top = obstacle_top_near_path(in, tp.head<2>(), g.object_centre.head<2>(), 0.05);
         const double z_travel = std::max(z_pre, obstacle_top + robot::kTipBelowGraspM + kTipAboveTopM);
-        desired = Eigen::Vector3d(g.grasp_xy.x(), g.grasp_xy.y(), xy_error > 0.05 ? z_travel : z_pre);
-        desired.head<2>() = tp.head<2>() + params_.approach_gain * (g.grasp_xy - tp.head<2>());
+        // Gain 1 aims at the grasp point itself, bit for bit as before the gain existed.
+        const Eigen::Vector2d xy = params_.approach_gain == 1.0
+                                       ? g.grasp_xy
+                                       : Eigen::Vector2d(tp.head<2>() + params_.approach_gain * (g.grasp_xy - tp.head<2>()));
+        desired = Eigen::Vector3d(xy.x(), xy.y(), xy_error > 0.05 ? z_travel : z_pre);
         desired_rotation = grasp_rotation;
       }
     }

@@ -218,13 +218,24 @@ bool raw_image_header(const uint8_t* observation_cdr, size_t size, uint64_t stam
   } catch (const eprosima::fastcdr::exception::Exception&) {
     return false;
   }
-  header.resize(128);
+  header.resize(128);  // the fields below take ~56 bytes
   eprosima::fastcdr::FastBuffer buffer(reinterpret_cast<char*>(header.data()), header.size());
   eprosima::fastcdr::Cdr cdr(buffer, eprosima::fastcdr::Cdr::LITTLE_ENDIANNESS, eprosima::fastcdr::Cdr::DDS_CDR);
   cdr.serialize_encapsulation();
   cdr << static_cast<uint32_t>(stamp_ns / 1000000000ULL) << static_cast<uint32_t>(stamp_ns % 1000000000ULL);
   cdr << std::string("camera") << width << height << std::string("rgb8") << width * 3 << count;
   header.resize(cdr.getSerializedDataLength());
+  return true;
+}
+
+bool write_camera_view(mcap::Writer& writer, uint16_t image_channel, uint32_t sequence, uint64_t log_time_ns,
+                       uint64_t publish_time_ns, const uint8_t* observation_cdr, size_t size,
+                       std::vector<uint8_t>& header_scratch) {
+  const uint8_t* pixels = nullptr;
+  size_t pixel_bytes = 0;
+  if (!raw_image_header(observation_cdr, size, publish_time_ns, header_scratch, &pixels, &pixel_bytes)) return false;
+  writer.write(image_channel, sequence, log_time_ns, publish_time_ns, header_scratch.data(), header_scratch.size(),
+               pixels, pixel_bytes);
   return true;
 }
 

@@ -146,13 +146,9 @@ struct Recorder::Impl {
                  item.bytes.size());
     if (image_channel != 0 && specs[item.topic_index].topic == dds::topic::kObservation) {
       // The frame's capture time is the observation's publish time (both CLOCK_REALTIME here).
-      const uint8_t* pixels = nullptr;
-      size_t pixel_bytes = 0;
-      if (raw_image_header(item.bytes.data(), item.bytes.size(), item.publish_time_ns, image_header, &pixels, &pixel_bytes)) {
-        writer.write(image_channel, item.sequence, item.log_time_ns, item.publish_time_ns, image_header.data(),
-                     image_header.size(), pixels, pixel_bytes);
+      if (write_camera_view(writer, image_channel, item.sequence, item.log_time_ns, item.publish_time_ns,
+                            item.bytes.data(), item.bytes.size(), image_header))
         ++images_written;
-      }
     }
   }
 };

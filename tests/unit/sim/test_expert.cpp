@@ -227,14 +227,13 @@ TEST(Expert, AGentlerApproachGainStillPlacesAndAlignsOverMoreSteps) {
     ScriptedExpert expert(params);
     set_up(w, make_object(CollisionShape::Kind::Box, 0.04, 0.1, 0.05), 0.075, -0.045, M_PI / 4);
     int steps = 0;
-    run(w, expert, 80, [&](int) {
-      if (expert.phase() == "approach") {
-        const ExpertInput in = observe_world(w);
-        const double xy_error = (in.ee_target.translation().head<2>() - in.object_pose.translation().head<2>()).norm();
-        steps += xy_error < 0.03 && xy_error > 0.004;
-      }
-    });
-    placed = w.object_placed_on(0, 0);
+    placed = run(w, expert, 80, [&](int) {
+               if (expert.phase() != "approach") return;
+               const ExpertInput in = observe_world(w);
+               const double xy_error =
+                   (in.ee_target.translation().head<2>() - in.object_pose.translation().head<2>()).norm();
+               steps += xy_error < 0.03 && xy_error > 0.004;
+             }).placed;
     return steps;
   };
   bool placed_at_once = false, placed_gently = false;

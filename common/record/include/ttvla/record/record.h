@@ -66,6 +66,13 @@ std::vector<uint8_t> raw_image_from_observation(const uint8_t* observation_cdr, 
 // Returns false when the bytes are no Observation (or its pixel count is not width * height * 3).
 bool raw_image_header(const uint8_t* observation_cdr, size_t size, uint64_t stamp_ns, std::vector<uint8_t>& header,
                       const uint8_t** pixels, size_t* pixel_bytes);
+// Writes that message to `image_channel`, stamped with `publish_time_ns` (the capture time), its
+// header built in `header_scratch` and its pixels straight from `observation_cdr`: the camera view
+// the recorder writes after each observation. Returns false (and writes nothing) when the bytes
+// are no Observation.
+bool write_camera_view(mcap::Writer& writer, uint16_t image_channel, uint32_t sequence, uint64_t log_time_ns,
+                       uint64_t publish_time_ns, const uint8_t* observation_cdr, size_t size,
+                       std::vector<uint8_t>& header_scratch);
 
 // The metadata above for a topic's endpoints in this participant.
 std::map<std::string, std::string> channel_metadata(const dds::Participant& participant, const dds::TopicSpec& spec);
