@@ -38,7 +38,7 @@ int main(int argc, char** argv) {
     const sim::Catalog catalog = sim::load_catalog(catalog_path);
     dds::Participant participant({.name = "ttvla-expert"});
     dds::Reader<msg::SimState> states(participant);
-    dds::Writer<msg::Action> actions(participant);
+    dds::AnswerWriter<msg::Action> actions(participant);  // opens once the sim's states match
     spdlog::info("ready on domain {}", participant.domain_id());
 
     sim::ScriptedExpert expert;
@@ -46,7 +46,9 @@ int main(int argc, char** argv) {
     uint64_t answered = 0, refused = 0;
     msg::SimState s;
     while (!shutdown_requested()) {
+      actions.open_once_matched(states);
       if (!states.take(s, std::chrono::milliseconds(200))) continue;
+      actions.open_once_matched(states);
       const auto received = std::chrono::steady_clock::now();
       if (s.episode_id() != episode) {
         episode = s.episode_id();
@@ -77,7 +79,8 @@ int main(int argc, char** argv) {
       in.receptacle_pose = dds::from_msg(receptacle->pose());
       const sim::Action a = expert.act(in);
 
-      msg::Action& out = actions.sample();
+      dds::Writer<msg::Action>& writer = actions.ready(std::chrono::seconds(5));
+      msg::Action& out = writer.sample();
       out.episode_id(s.episode_id());
       out.step(s.step());
       for (int d = 0; d < sim::kActionDims; ++d) out.action()[d] = static_cast<float>(a.values[d]);
@@ -85,7 +88,7 @@ int main(int argc, char** argv) {
       out.adapter_version(0);
       out.latency_us(static_cast<uint32_t>(std::chrono::duration_cast<std::chrono::microseconds>(
                                                std::chrono::steady_clock::now() - received).count()));
-      if (actions.write(out)) ++answered;
+      if (writer.write(out)) ++answered;
     }
     spdlog::info("shutting down: {} actions, {} states refused, {} rejected", answered, refused, states.reject_count());
   } catch (const std::exception& e) {

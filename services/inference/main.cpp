@@ -86,8 +86,10 @@ class InferenceService {
     while (!shutdown_requested()) {
       drain_commands();
       apply_pending();
+      actions_.open_once_matched(observations_);
       if (!observations_.take(obs, std::chrono::milliseconds(100))) continue;
       const auto received = Clock::now();
+      actions_.open_once_matched(observations_);
       handle(obs, received);
     }
     spdlog::info("shutting down: {} actions; observations rejected: {} (+{} at the transport); adapters applied {}, "
@@ -233,7 +235,8 @@ class InferenceService {
     const policy::ActResult r = actor_.act(obs.pixels().data(), static_cast<int>(obs.width()),
                                            static_cast<int>(obs.height()), obs.proprio().data(),
                                            instruction, obs.step());
-    msg::Action& a = actions_.sample();
+    dds::Writer<msg::Action>& writer = actions_.ready(std::chrono::seconds(5));
+    msg::Action& a = writer.sample();
     a.episode_id(obs.episode_id());
     a.step(obs.step());
     for (int d = 0; d < policy::ActionTokenizer::kDims; ++d) {
@@ -244,7 +247,7 @@ class InferenceService {
     a.adapter_version(adapter_version_);
     a.latency_us(static_cast<uint32_t>(
         std::chrono::duration_cast<std::chrono::microseconds>(Clock::now() - received).count()));
-    if (actions_.write(a)) ++actions_written_;
+    if (writer.write(a)) ++actions_written_;
   }
 
   Options options_;
@@ -252,7 +255,7 @@ class InferenceService {
   dds::Participant participant_;
   dds::Reader<msg::Observation> observations_;
   dds::Reader<msg::EpisodeCommand> commands_;
-  dds::Writer<msg::Action> actions_;
+  dds::AnswerWriter<msg::Action> actions_;  // opens once the sim's observations match
   std::mutex mutex_;
   std::condition_variable arrived_;
   std::optional<msg::LoraDelta> pending_;  // newest adapter received, not yet applied

@@ -127,6 +127,37 @@ class Reader {
   std::unique_ptr<Impl> impl_;
 };
 
+// The answering side of a lockstep request/answer pair: a policy's actions answering the sim's
+// observations or states. The requester sees only its own side of each match: its writer may
+// have matched our reader before our reader has matched its writer, and a VOLATILE request
+// written in that gap never reaches us. So the answer writer is created only once our reader of
+// requests has matched a writer: a requester that waits for its reader of answers to match us
+// then knows our reader is ready. An answer waits, bounded, for our writer to match a reader,
+// the same gap in the other direction.
+template <typename Answer>
+class AnswerWriter {
+ public:
+  explicit AnswerWriter(Participant& participant) : participant_(participant) {}
+
+  // Call from the request loop, before and after each take.
+  template <typename Request>
+  void open_once_matched(const Reader<Request>& requests) {
+    if (!writer_ && requests.matched() > 0) writer_ = std::make_unique<Writer<Answer>>(participant_);
+  }
+  bool is_open() const { return writer_ != nullptr; }
+
+  // The writer, after waiting up to `timeout` for it to match a reader (a write without one is
+  // lost; the requester's own timeout then names the missing answer). Requires is_open().
+  Writer<Answer>& ready(std::chrono::milliseconds timeout) {
+    if (writer_->matched() == 0) writer_->wait_for_matched(1, timeout);
+    return *writer_;
+  }
+
+ private:
+  Participant& participant_;
+  std::unique_ptr<Writer<Answer>> writer_;
+};
+
 #define TTVLA_DDS_DECLARE_ENDPOINTS(Type) \
   extern template class Writer<msg::Type>; \
   extern template class Reader<msg::Type>;
