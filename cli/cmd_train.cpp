@@ -167,6 +167,7 @@ void run_train_policy(const TrainPolicyOptions& o, const std::string& command_li
                             {"batch", o.bc.batch},
                             {"lr", o.bc.lr},
                             {"aux_weight", o.bc.aux_weight},
+                            {"gripper_open_weight", o.bc.gripper_open_weight},
                             {"init", o.init},
                             {"threads", o.bc.threads},
                             {"wall_minutes_this_run", minutes},
@@ -228,6 +229,10 @@ void add_train_command(CLI::App& app, int argc, char** argv) {
   cmd->add_option("--aux-weight", o->bc.aux_weight,
                   "weight of the localisation loss (object offset from the gripper, regressed from fc1; 0: off)")
       ->check(CLI::Range(0.0f, 100.0f))
+      ->capture_default_str();
+  cmd->add_option("--gripper-open-weight", o->bc.gripper_open_weight,
+                  "weight of the gripper's loss where the label is open (above 1: fewer closes where unsure)")
+      ->check(CLI::Range(0.01f, 100.0f))
       ->capture_default_str();
   cmd->add_option("--threads", o->bc.threads, "data-parallel threads")->capture_default_str();
   cmd->add_option("--seed", o->bc.seed, "initialisation, split, order and augmentation seed")->capture_default_str();

@@ -166,3 +166,71 @@ TEST(BcTrainer, FitsTheActionTokenizerOnTrainingLabels) {
   EXPECT_TRUE(m.tokenizer.unknown_words("put the carrot on the plate").empty());
   EXPECT_FALSE(m.tokenizer.unknown_words("put the zucchini on the plate").empty());
 }
+
+// The weighted loss's gradient, against central differences of the loss it names.
+TEST(BcLoss, GripperOpenWeightGradientMatchesFiniteDifferences) {
+  constexpr int kBins = ActionTokenizer::kBins, kCols = ActionTokenizer::kDims * kBins;
+  Rng rng(3);
+  Matrix logits(2, kCols);
+  for (Eigen::Index i = 0; i < logits.size(); ++i) logits.data()[i] = static_cast<float>(rng.normal());
+  TokenMatrix tokens(2, ActionTokenizer::kDims);
+  for (int d = 0; d < ActionTokenizer::kDims; ++d) tokens(0, d) = 7 * d + 3, tokens(1, d) = 200 - d;
+  tokens(0, ActionTokenizer::kGripperDim) = kBins - 1;  // open: weighted
+  tokens(1, ActionTokenizer::kGripperDim) = 0;          // close: weight 1
+  const float scale = 0.5f, weight = 3.0f;
+  auto loss = [&](const Matrix& z) {
+    Matrix lp;
+    grouped_log_softmax(z, ActionTokenizer::kDims, lp);
+    double l = 0;
+    for (int i = 0; i < 2; ++i)
+      for (int d = 0; d < ActionTokenizer::kDims; ++d) {
+        const double w = d == ActionTokenizer::kGripperDim && tokens(i, d) == kBins - 1 ? weight : 1.0;
+        l -= scale * w * lp(i, d * kBins + tokens(i, d));
+      }
+    return l;
+  };
+  Matrix log_probs, dlogits;
+  grouped_log_softmax(logits, ActionTokenizer::kDims, log_probs);
+  bc_dlogits(log_probs, tokens, scale, weight, dlogits);
+  const int g = ActionTokenizer::kGripperDim * kBins;
+  for (const auto& [i, c] : std::vector<std::pair<int, int>>{{0, g + kBins - 1}, {0, g + 5}, {1, g}, {1, g + 9},
+                                                              {0, 3}, {1, 200}, {1, kBins + 17}}) {
+    const float eps = 1e-2f;
+    Matrix plus = logits, minus = logits;
+    plus(i, c) += eps, minus(i, c) -= eps;
+    const double numeric = (loss(plus) - loss(minus)) / (2 * eps);
+    EXPECT_NEAR(dlogits(i, c), numeric, 2e-3 + 1e-2 * std::abs(numeric)) << "sample " << i << " column " << c;
+  }
+}
+
+// Where the demonstrations cannot tell open from close (a coin decides), plain cloning learns
+// p(close) ~ 0.5 and an open weight of 3 about 0.25: weighted cross-entropy's optimum is
+// p = q / (q + w (1 - q)).
+TEST(BcTrainer, GripperOpenWeightLowersTheProbabilityOfClosingWhereUnsure) {
+  BcData data = synthetic_data();
+  Rng coin(11);
+  for (auto& label : data.labels) label[ActionTokenizer::kGripperDim] = coin.uniform() < 0.5 ? 1.0f : -1.0f;
+  auto mean_p_close = [&](float weight) {
+    CompactVla model = fresh_model(1);
+    BcConfig config = small_bc();
+    config.epochs = 30;
+    config.gripper_open_weight = weight;
+    BcTrainer trainer(data, model, config);
+    while (trainer.step_index() < trainer.total_steps()) trainer.step();
+    std::vector<std::vector<int32_t>> texts;
+    for (const auto& t : data.instructions) texts.push_back(model.tokenizer.encode(t));
+    std::vector<VlaInput> batch;
+    for (size_t i = 0; i < data.size(); ++i)
+      batch.push_back({data.frame(i), data.frame_w, data.frame_h, data.proprio[i].data(), &texts[data.instruction[i]]});
+    VlaWorkspace ws;
+    model.forward(batch, ws);
+    const int g = ActionTokenizer::kGripperDim * ActionTokenizer::kBins;
+    double p = 0;
+    for (Eigen::Index i = 0; i < ws.log_probs.rows(); ++i)
+      for (int k = 0; k < ActionTokenizer::kBins / 2; ++k) p += std::exp(ws.log_probs(i, g + k));
+    return p / static_cast<double>(data.size());
+  };
+  const double plain = mean_p_close(1.0f), weighted = mean_p_close(3.0f);
+  EXPECT_NEAR(plain, 0.5, 0.15);
+  EXPECT_NEAR(weighted, 0.25, 0.1);
+}

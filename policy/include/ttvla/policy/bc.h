@@ -52,6 +52,10 @@ struct BcConfig {
   uint64_t seed = 0;
   Augmentation augmentation;
   float aux_weight = 0.0f;  // localisation loss weight (0: pure behaviour cloning)
+  // Weight of the gripper dimension's loss on samples labelled "open" (1: plain cloning). Above 1
+  // it lowers the probability of closing wherever the demonstrations are ambiguous: sampled at
+  // temperature 1, a close far from the object ends the episode, one a step late costs a step.
+  float gripper_open_weight = 1.0f;
 };
 
 constexpr float kAuxScaleM = 0.1f;  // the localisation target's unit (offsets are ~0.1 m)
@@ -99,6 +103,7 @@ class BcTrainer {
     std::vector<VlaInput> inputs;
     TokenMatrix tokens;
     Vector weight, logp;
+    Matrix dlogits;  // gripper_open_weight != 1 only
     BcMetrics sums;
     Matrix aux_pred, aux_dh1;  // localisation head: its output (then error), dL/dh1
     Matrix aux_xa;             // stays empty: the head has no adapter
@@ -128,5 +133,10 @@ class BcTrainer {
 
 // Reads the metrics of one batch of a forward pass (argmax vs label).
 void accumulate_bc_metrics(const Matrix& log_probs, const TokenMatrix& tokens, BcMetrics& sums);
+// dL/dlogits (batch x 7*256) of L = scale * sum_i sum_d w_id * -log pi(label_id | o_i), with
+// w_id = gripper_open_weight for the gripper dimension of a sample labelled open and 1 elsewhere;
+// log_probs are the per-dimension log-softmax of the logits (VlaWorkspace::log_probs).
+void bc_dlogits(const Matrix& log_probs, const TokenMatrix& tokens, float scale, float gripper_open_weight,
+                Matrix& dlogits);
 
 }  // namespace ttvla::policy
