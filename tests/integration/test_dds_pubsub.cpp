@@ -1,6 +1,6 @@
 // ttvla_dds end to end inside one process (two participants, as two services would be): exact
 // round trips of every topic type, reject accounting for invalid samples sent by a foreign
-// writer, TRANSIENT_LOCAL late joiners, callback mode, partitions and timeouts.
+// writer, TRANSIENT_LOCAL late joiners, callback mode, partitions, timeouts and the answer writer.
 #include <gtest/gtest.h>
 
 #include <unistd.h>
@@ -389,4 +389,36 @@ TEST_F(DdsPubSub, TopicNameClashWithAnotherTypeIsAnError) {
   EndpointOptions missing;
   missing.profile = "no_such_profile";
   EXPECT_THROW(Reader<msg::Action>(p, missing), DdsError);
+}
+
+// A policy's answer writer appears only once its reader of requests has matched a requester's
+// writer, so the requester, seeing that writer, knows a request it writes now is received.
+TEST_F(DdsPubSub, AnswerWriterOpensOnlyOnceItsRequestsHaveMatched) {
+  Participant policy(options("policy"));
+  Reader<msg::Observation> requests(policy);
+  AnswerWriter<msg::Action> answers(policy);
+  answers.open_once_matched(requests);
+  EXPECT_FALSE(answers.is_open());  // nobody publishes requests yet
+
+  Participant sim(options("sim"));
+  Reader<msg::Action> answers_seen(sim);
+  EXPECT_FALSE(answers_seen.wait_for_matched(1, 300ms));  // no writer of answers exists
+  Writer<msg::Observation> frames(sim);
+  ASSERT_TRUE(requests.wait_for_matched(1, 10s));
+  answers.open_once_matched(requests);
+  ASSERT_TRUE(answers.is_open());
+  ASSERT_TRUE(answers_seen.wait_for_matched(1, 10s));  // what the sim waits for
+  ASSERT_TRUE(frames.wait_for_matched(1, 10s));
+
+  msg::Observation& frame = frames.sample();
+  fill_frame(frame, 1);
+  ASSERT_TRUE(frames.write(frame));
+  msg::Observation got;
+  ASSERT_TRUE(requests.take(got, 5s));
+  auto action = make_sample<msg::Action>();
+  action.episode_id(got.episode_id());
+  ASSERT_TRUE(answers.ready(5s).write(action));
+  msg::Action answer;
+  ASSERT_TRUE(answers_seen.take(answer, 5s));
+  EXPECT_EQ(answer.episode_id(), 7u);
 }
