@@ -3,17 +3,17 @@
 # setting (1,500 episodes in four sets, two at a time on the two cores), then behaviour cloning
 # with the localisation loss. Sets a and b perturb the expert with small DART noise; sets c and d
 # add yaw noise, pushes (one offset for 2-4 steps) and spurious gripper flips, so that the data
-# shows recoveries from the centimetre drifts a policy makes. The expert's approach closes half
-# the remaining xy error per step (--approach-gain 0.5), so every demonstration holds several
+# shows recoveries from the centimetre drifts a policy makes. The expert's approach closes 30%
+# of the remaining xy error per step (--approach-gain 0.3), so every demonstration holds many
 # frames of fine alignment, labelled in proportion to the error. About 25 minutes of collection and
-# 40 of training on a 2-core AVX-512 machine (measured). Usage:
+# 42 of training on a 2-core machine (measured). Usage:
 #   scripts/train-policy.sh [WORK_DIR]      (default: out/train-policy; weights land in WORK_DIR)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 work="${1:-out/train-policy}"
 mkdir -p "$work"
 bin=build/bin/ttvla
-collect() { "$bin" collect --suite training --frame-size 128x96 --approach-gain 0.5 "$@"; }
+collect() { "$bin" collect --suite training --frame-size 128x96 --approach-gain 0.3 "$@"; }
 collect --episodes 350 --seed 1000000 --action-noise 0.003 --out "$work/demos-a" &
 collect --episodes 350 --seed 2000000 --action-noise 0.002 --out "$work/demos-b"
 wait
