@@ -1,5 +1,6 @@
-// Behaviour cloning (BcTrainer): the loss falls, a resumed run equals the uninterrupted one, and
-// bad configurations are refused. A tiny model and synthetic data keep it fast.
+// Behaviour cloning (BcTrainer): the loss falls, a resumed run equals the uninterrupted one, bad
+// configurations are refused, and the gripper's open weight has the gradient and the effect it
+// names. A tiny model and synthetic data keep it fast.
 #include <gtest/gtest.h>
 
 #include "../../support/scratch.h"
