@@ -223,6 +223,19 @@ TEST_P(McapRoundTrip, MessagesAcrossManyChunksReadBackIdenticalWithMatchingStati
 INSTANTIATE_TEST_SUITE_P(Compression, McapRoundTrip, ::testing::Bool(),
                          [](const auto& info) { return info.param ? "Zstd" : "Uncompressed"; });
 
+// zstd's fast (negative) levels, which `ttvla record --zstd-level` accepts, read back intact.
+TEST_F(Mcap, FastZstdLevelsReadBackIntact) {
+  WriterOptions options;
+  options.chunk_size_bytes = 1500;
+  for (int level : {-7, 1}) {
+    options.zstd_level = level;
+    const std::string path = scratch("level" + std::to_string(level) + ".mcap");
+    const std::vector<Message> written = write_sample(path, options, 200);
+    Reader r(path);
+    EXPECT_EQ(read_all(r), written) << "level " << level;
+  }
+}
+
 TEST_F(Mcap, WritingTheSameCallsGivesByteIdenticalFiles) {
   WriterOptions options;
   options.chunk_size_bytes = 1500;
