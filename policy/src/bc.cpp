@@ -57,19 +57,11 @@ void accumulate_bc_metrics(const Matrix& log_probs, const TokenMatrix& tokens, B
   }
 }
 
-void bc_dlogits(const Matrix& log_probs, const TokenMatrix& tokens, float scale, float gripper_open_weight,
-                Matrix& dlogits) {
-  const int bins = ActionTokenizer::kBins;
-  const int open = ActionTokenizer::kBins - 1;  // the gripper's "open" token (tokenizer.cpp)
-  dlogits = log_probs.array().exp().matrix();   // softmax; minus the label's one-hot below
-  for (Eigen::Index i = 0; i < log_probs.rows(); ++i) {
-    for (int d = 0; d < ActionTokenizer::kDims; ++d) {
-      const int label = tokens(i, d);
-      dlogits(i, d * bins + label) -= 1.0f;
-      const float w = d == ActionTokenizer::kGripperDim && label == open ? gripper_open_weight : 1.0f;
-      dlogits.row(i).segment(d * bins, bins) *= scale * w;
-    }
-  }
+void weight_open_gripper(const TokenMatrix& tokens, float gripper_open_weight, Matrix& dlogits) {
+  constexpr int bins = ActionTokenizer::kBins, g = ActionTokenizer::kGripperDim;
+  constexpr int open = bins - 1;  // the gripper's "open" token (tokenizer.cpp)
+  for (Eigen::Index i = 0; i < tokens.rows(); ++i)
+    if (tokens(i, g) == open) dlogits.row(i).segment(g * bins, bins) *= gripper_open_weight;
 }
 
 BcTrainer::BcTrainer(const BcData& data, CompactVla& model, const BcConfig& config, bool fit_statistics)
@@ -189,14 +181,11 @@ void BcTrainer::run_slice(Slot& slot, const std::vector<size_t>& indices, size_t
       aux_.backward(slot.ws.h1, slot.aux_xa, slot.aux_pred, slot.aux_grad, &slot.aux_dh1, /*train_base=*/true);
       extra_dh1 = &slot.aux_dh1;
     }
-    if (config_.gripper_open_weight == 1.0f) {
-      // The plain loss keeps its own path: earlier weights reproduce bit for bit.
-      model_.backward_log_prob(slot.tokens, slot.weight, slot.ws, slot.grad, /*train_base=*/true, extra_dh1);
-    } else {
-      bc_dlogits(slot.ws.log_probs, slot.tokens, 1.0f / static_cast<float>(config_.batch), config_.gripper_open_weight,
-                 slot.dlogits);
-      model_.backward_logits(slot.dlogits, slot.ws, slot.grad, /*train_base=*/true, extra_dh1);
-    }
+    // backward_log_prob's two steps, with the gripper's weight between them (at 1 nothing changes,
+    // so earlier weights reproduce bit for bit).
+    log_prob_backward(slot.ws.log_probs, slot.tokens, slot.weight, slot.ws.dlogits);
+    if (config_.gripper_open_weight != 1.0f) weight_open_gripper(slot.tokens, config_.gripper_open_weight, slot.ws.dlogits);
+    model_.backward_logits(slot.ws.dlogits, slot.ws, slot.grad, /*train_base=*/true, extra_dh1);
   }
   accumulate_bc_metrics(slot.ws.log_probs, slot.tokens, slot.sums);
 }

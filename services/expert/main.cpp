@@ -48,7 +48,6 @@ int main(int argc, char** argv) {
     while (!shutdown_requested()) {
       actions.open_once_matched(states);
       if (!states.take(s, std::chrono::milliseconds(200))) continue;
-      actions.open_once_matched(states);
       const auto received = std::chrono::steady_clock::now();
       if (s.episode_id() != episode) {
         episode = s.episode_id();

@@ -89,7 +89,6 @@ class InferenceService {
       actions_.open_once_matched(observations_);
       if (!observations_.take(obs, std::chrono::milliseconds(100))) continue;
       const auto received = Clock::now();
-      actions_.open_once_matched(observations_);
       handle(obs, received);
     }
     spdlog::info("shutting down: {} actions; observations rejected: {} (+{} at the transport); adapters applied {}, "

@@ -192,7 +192,8 @@ TEST(BcLoss, GripperOpenWeightGradientMatchesFiniteDifferences) {
   };
   Matrix log_probs, dlogits;
   grouped_log_softmax(logits, ActionTokenizer::kDims, log_probs);
-  bc_dlogits(log_probs, tokens, scale, weight, dlogits);
+  log_prob_backward(log_probs, tokens, Vector::Constant(2, -scale), dlogits);  // of scale * -logp
+  weight_open_gripper(tokens, weight, dlogits);
   const int g = ActionTokenizer::kGripperDim * kBins;
   for (const auto& [i, c] : std::vector<std::pair<int, int>>{{0, g + kBins - 1}, {0, g + 5}, {1, g}, {1, g + 9},
                                                               {0, 3}, {1, 200}, {1, kBins + 17}}) {

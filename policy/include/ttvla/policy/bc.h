@@ -104,7 +104,6 @@ class BcTrainer {
     std::vector<VlaInput> inputs;
     TokenMatrix tokens;
     Vector weight, logp;
-    Matrix dlogits;  // gripper_open_weight != 1 only
     BcMetrics sums;
     Matrix aux_pred, aux_dh1;  // localisation head: its output (then error), dL/dh1
     Matrix aux_xa;             // stays empty: the head has no adapter
@@ -134,10 +133,8 @@ class BcTrainer {
 
 // Reads the metrics of one batch of a forward pass (argmax vs label).
 void accumulate_bc_metrics(const Matrix& log_probs, const TokenMatrix& tokens, BcMetrics& sums);
-// dL/dlogits (batch x 7*256) of L = scale * sum_i sum_d w_id * -log pi(label_id | o_i), with
-// w_id = gripper_open_weight for the gripper dimension of a sample labelled open and 1 elsewhere;
-// log_probs are the per-dimension log-softmax of the logits (VlaWorkspace::log_probs).
-void bc_dlogits(const Matrix& log_probs, const TokenMatrix& tokens, float scale, float gripper_open_weight,
-                Matrix& dlogits);
+// Turns log_prob_backward's dL/dlogits of the plain loss into that of the weighted one: scales the
+// gripper dimension's columns of each sample labelled open by gripper_open_weight.
+void weight_open_gripper(const TokenMatrix& tokens, float gripper_open_weight, Matrix& dlogits);
 
 }  // namespace ttvla::policy

@@ -139,16 +139,18 @@ class AnswerWriter {
  public:
   explicit AnswerWriter(Participant& participant) : participant_(participant) {}
 
-  // Call from the request loop, before and after each take.
+  // Call from the request loop before each take: opens the writer once `requests` has matched.
   template <typename Request>
   void open_once_matched(const Reader<Request>& requests) {
     if (!writer_ && requests.matched() > 0) writer_ = std::make_unique<Writer<Answer>>(participant_);
   }
   bool is_open() const { return writer_ != nullptr; }
 
-  // The writer, after waiting up to `timeout` for it to match a reader (a write without one is
-  // lost; the requester's own timeout then names the missing answer). Requires is_open().
+  // The writer for the answer to a request just taken (opened now if the take matched and
+  // received within one wait), after waiting up to `timeout` for it to match a reader: a write
+  // without one is lost, and the requester's own timeout then names the missing answer.
   Writer<Answer>& ready(std::chrono::milliseconds timeout) {
+    if (!writer_) writer_ = std::make_unique<Writer<Answer>>(participant_);
     if (writer_->matched() == 0) writer_->wait_for_matched(1, timeout);
     return *writer_;
   }
