@@ -45,9 +45,10 @@ int main(int argc, char** argv) {
     uint64_t episode = ~0ull;
     uint64_t answered = 0, refused = 0;
     msg::SimState s;
+    dds::SampleMeta meta;
     while (!shutdown_requested()) {
       actions.open_once_matched(states);
-      if (!states.take(s, std::chrono::milliseconds(200))) continue;
+      if (!states.take(s, std::chrono::milliseconds(200), &meta)) continue;
       const auto received = std::chrono::steady_clock::now();
       if (s.episode_id() != episode) {
         episode = s.episode_id();
@@ -78,7 +79,7 @@ int main(int argc, char** argv) {
       in.receptacle_pose = dds::from_msg(receptacle->pose());
       const sim::Action a = expert.act(in);
 
-      dds::Writer<msg::Action>& writer = actions.ready(std::chrono::seconds(5));
+      dds::Writer<msg::Action>& writer = actions.ready(meta.writer_participant, std::chrono::seconds(5));
       msg::Action& out = writer.sample();
       out.episode_id(s.episode_id());
       out.step(s.step());

@@ -83,13 +83,14 @@ class InferenceService {
                  options_.actor.greedy ? " (greedy)" : "", options_.lora_layers, options_.actor.lora.config.rank,
                  options_.actor.lora.config.alpha, options_.update_interval);
     msg::Observation obs;
+    dds::SampleMeta meta;
     while (!shutdown_requested()) {
       drain_commands();
       apply_pending();
       actions_.open_once_matched(observations_);
-      if (!observations_.take(obs, std::chrono::milliseconds(100))) continue;
+      if (!observations_.take(obs, std::chrono::milliseconds(100), &meta)) continue;
       const auto received = Clock::now();
-      handle(obs, received);
+      handle(obs, meta.writer_participant, received);
     }
     spdlog::info("shutting down: {} actions; observations rejected: {} (+{} at the transport); adapters applied {}, "
                  "rejected: {} (+{} at the transport); adapter waits timed out {}",
@@ -210,7 +211,8 @@ class InferenceService {
                    adapter_timeouts_);
   }
 
-  void handle(const msg::Observation& obs, Clock::time_point received) {
+  // `sim`: the participant that published the observation, the one the action answers.
+  void handle(const msg::Observation& obs, const dds::GuidPrefix& sim, Clock::time_point received) {
     const std::string reason = actor_.check(obs.pixels().data(), static_cast<int>(obs.width()),
                                             static_cast<int>(obs.height()), obs.proprio().data(), options_.frame_w,
                                             options_.frame_h);
@@ -234,7 +236,7 @@ class InferenceService {
     const policy::ActResult r = actor_.act(obs.pixels().data(), static_cast<int>(obs.width()),
                                            static_cast<int>(obs.height()), obs.proprio().data(),
                                            instruction, obs.step());
-    dds::Writer<msg::Action>& writer = actions_.ready(std::chrono::seconds(5));
+    dds::Writer<msg::Action>& writer = actions_.ready(sim, std::chrono::seconds(5));
     msg::Action& a = writer.sample();
     a.episode_id(obs.episode_id());
     a.step(obs.step());

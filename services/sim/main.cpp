@@ -8,6 +8,7 @@
 // reward service can score the last transition, then the FINISHED status with the success test.
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <deque>
 #include <set>
@@ -105,13 +106,26 @@ class SimService {
     return stop;
   }
 
-  // Lockstep needs a policy: a reader of observations or sim state and a writer of actions. Either
-  // mode waits for the --observers readers of observations, which would otherwise miss the first
-  // frames (a reader that has matched our writer may not yet be matched by it).
+  // Lockstep needs a policy: one participant whose writer of actions our reader has matched and
+  // whose reader of observations or sim states our writers have matched. Counting the two apart
+  // is not enough: a test's or a reward service's reader of observations would stand in for the
+  // policy's reader of sim states, and the first state would be written before our writer knew
+  // the policy. Either mode waits for the --observers readers of observations, which would
+  // otherwise miss the first frames (a reader that has matched our writer may not yet be matched
+  // by it).
   bool wait_for_readers(bool lockstep) {
     const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                              std::chrono::duration<double>(options_.join_timeout_s));
-    auto policy_matched = [&] { return actions_.matched() >= 1 && observations_.matched() + states_.matched() >= 1; };
+    auto policy_matched = [&] {
+      const auto readers_of_observations = observations_.matched_participants();
+      const auto readers_of_states = states_.matched_participants();
+      auto has = [](const std::vector<dds::GuidPrefix>& v, const dds::GuidPrefix& p) {
+        return std::find(v.begin(), v.end(), p) != v.end();
+      };
+      for (const dds::GuidPrefix& policy : actions_.matched_participants())
+        if (has(readers_of_observations, policy) || has(readers_of_states, policy)) return true;
+      return false;
+    };
     while ((lockstep && !policy_matched()) || observations_.matched() < static_cast<size_t>(options_.observers)) {
       if (Clock::now() > deadline || shutdown_requested()) return false;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));

@@ -414,11 +414,40 @@ TEST_F(DdsPubSub, AnswerWriterOpensOnlyOnceItsRequestsHaveMatched) {
   fill_frame(frame, 1);
   ASSERT_TRUE(frames.write(frame));
   msg::Observation got;
-  ASSERT_TRUE(requests.take(got, 5s));
+  SampleMeta meta;
+  ASSERT_TRUE(requests.take(got, 5s, &meta));
+  EXPECT_EQ(meta.writer_participant, sim.guid_prefix());
   auto action = make_sample<msg::Action>();
   action.episode_id(got.episode_id());
-  ASSERT_TRUE(answers.ready(5s).write(action));
+  ASSERT_TRUE(answers.ready(meta.writer_participant, 5s).write(action));
   msg::Action answer;
   ASSERT_TRUE(answers_seen.take(answer, 5s));
   EXPECT_EQ(answer.episode_id(), 7u);
+}
+
+// Each endpoint names the participants it has matched (its own half of each match), and forgets
+// one whose endpoint went away: what the sim's join rule and AnswerWriter::ready rest on.
+TEST_F(DdsPubSub, MatchedParticipantsNameThePeersOnEachSideAndForgetThoseThatLeft) {
+  Participant sim(options("sim"));
+  Writer<msg::Observation> frames(sim);
+  Reader<msg::Action> actions(sim);
+  EXPECT_TRUE(frames.matched_participants().empty());
+  Participant policy(options("policy"));
+  {
+    Reader<msg::Observation> requests(policy);
+    Writer<msg::Action> answers(policy);
+    ASSERT_TRUE(frames.wait_for_match_with(policy.guid_prefix(), 10s));
+    ASSERT_TRUE(actions.wait_for_matched(1, 10s));
+    ASSERT_TRUE(requests.wait_for_matched(1, 10s));
+    EXPECT_EQ(frames.matched_participants(), std::vector<GuidPrefix>{policy.guid_prefix()});
+    EXPECT_EQ(actions.matched_participants(), std::vector<GuidPrefix>{policy.guid_prefix()});
+    EXPECT_EQ(requests.matched_participants(), std::vector<GuidPrefix>{sim.guid_prefix()});
+    EXPECT_FALSE(frames.wait_for_match_with(sim.guid_prefix(), 100ms));  // not a reader of its own frames
+  }
+  const auto deadline = std::chrono::steady_clock::now() + 10s;
+  while ((!frames.matched_participants().empty() || !actions.matched_participants().empty()) &&
+         std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(10ms);
+  EXPECT_TRUE(frames.matched_participants().empty());
+  EXPECT_TRUE(actions.matched_participants().empty());
 }

@@ -8,6 +8,7 @@
 #include <fastdds/dds/core/status/PublicationMatchedStatus.hpp>
 #include <fastdds/dds/core/status/SubscriptionMatchedStatus.hpp>
 #include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/DataWriterListener.hpp>
 #include <fastdds/dds/publisher/qos/DataWriterQos.hpp>
 #include <fastdds/dds/subscriber/DataReader.hpp>
 #include <fastdds/dds/subscriber/DataReaderListener.hpp>
@@ -16,6 +17,7 @@
 #include <spdlog/spdlog.h>
 #include <ttvla/msg/ttvlaPubSubTypes.h>
 
+#include <algorithm>
 #include <atomic>
 #include <new>
 #include <stdexcept>
@@ -108,13 +110,44 @@ bool poll_matched(CountFn current, size_t count, std::chrono::milliseconds timeo
   }
 }
 
+// The remote participants an endpoint is matched with, kept from its matched listener (Fast DDS
+// 2.9 does not implement get_matched_subscriptions / get_matched_publications). The handle of a
+// matched endpoint is its GUID, whose first 12 bytes are its participant's prefix.
+class MatchedParticipants {
+ public:
+  void update(const fdds::InstanceHandle_t& remote, int32_t count_change) {
+    if (count_change == 0) return;
+    eprosima::fastrtps::rtps::GUID_t guid;
+    eprosima::fastrtps::rtps::iHandle2GUID(guid, remote);
+    const GuidPrefix prefix = to_guid_prefix(guid.guidPrefix);
+    std::lock_guard<std::mutex> lock(mutex_);
+    int& n = counts_[prefix];
+    n += count_change > 0 ? 1 : -1;
+    if (n <= 0) counts_.erase(prefix);
+  }
+  std::vector<GuidPrefix> list() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::vector<GuidPrefix> out;
+    for (const auto& [prefix, n] : counts_) out.push_back(prefix);
+    return out;
+  }
+  bool contains(const GuidPrefix& prefix) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return counts_.count(prefix) > 0;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::map<GuidPrefix, int> counts_;  // matched endpoints per participant
+};
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
 // Writer<T>
 
 template <typename T>
-struct Writer<T>::Impl {
+struct Writer<T>::Impl : public fdds::DataWriterListener {
   std::shared_ptr<Participant::Impl> participant;
   fdds::DataWriter* writer = nullptr;
   std::string topic_name;
@@ -123,9 +156,14 @@ struct Writer<T>::Impl {
   RejectStats rejects;
   std::atomic<uint64_t> written{0};
   std::atomic<uint64_t> failures{0};
+  MatchedParticipants peers;
   T sample;
 
   explicit Impl(std::string where) : rejects(std::move(where)) {}
+
+  void on_publication_matched(fdds::DataWriter*, const fdds::PublicationMatchedStatus& status) override {
+    peers.update(status.last_subscription_handle, status.current_count_change);
+  }
 };
 
 template <typename T>
@@ -143,7 +181,8 @@ Writer<T>::Writer(Participant& participant, EndpointOptions options) {
     throw DdsError("data_writer profile '" + profile_name + "' (topic " + topic_name + ") not found in the profiles file");
   if (!options.data_sharing || !type->is_bounded()) qos.data_sharing().off();
   impl_->data_sharing = qos.data_sharing().kind() != fdds::OFF;
-  impl_->writer = impl_->participant->publisher->create_datawriter(topic, qos);
+  impl_->writer = impl_->participant->publisher->create_datawriter(topic, qos, impl_.get(),
+                                                                   fdds::StatusMask::publication_matched());
   if (!impl_->writer)
     throw DdsError("cannot create the writer of " + topic_name + " with profile '" + profile_name +
                    "' (see the Fast DDS errors above)");
@@ -156,6 +195,7 @@ Writer<T>::Writer(Participant& participant, EndpointOptions options) {
 template <typename T>
 Writer<T>::~Writer() {
   if (impl_ && impl_->writer) {
+    impl_->writer->set_listener(nullptr);
     if (impl_->participant->publisher->delete_datawriter(impl_->writer) != ReturnCode_t::RETCODE_OK)
       spdlog::warn("dds: could not delete the writer of {}", impl_->topic_name);
   }
@@ -209,6 +249,16 @@ size_t Writer<T>::matched() const {
 }
 
 template <typename T>
+std::vector<GuidPrefix> Writer<T>::matched_participants() const {
+  return impl_->peers.list();
+}
+
+template <typename T>
+bool Writer<T>::wait_for_match_with(const GuidPrefix& participant, std::chrono::milliseconds timeout) const {
+  return poll_matched([&] { return impl_->peers.contains(participant) ? 1u : 0u; }, 1, timeout);
+}
+
+template <typename T>
 uint64_t Writer<T>::written() const {
   return impl_->written.load();
 }
@@ -239,6 +289,7 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
   std::string topic_name;
   RejectStats rejects;
   std::atomic<uint64_t> received{0};
+  MatchedParticipants peers;
   Callback callback;
 
   std::mutex take_mutex;  // guards `scratch` (deserialisation target) and the take itself
@@ -269,10 +320,17 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
       if (meta) {
         meta->source_timestamp_ns = to_ns(info.source_timestamp);
         meta->reception_timestamp_ns = to_ns(info.reception_timestamp);
+        eprosima::fastrtps::rtps::GUID_t writer;
+        eprosima::fastrtps::rtps::iHandle2GUID(writer, info.publication_handle);
+        meta->writer_participant = to_guid_prefix(writer.guidPrefix);
       }
       ++received;
       return true;
     }
+  }
+
+  void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& status) override {
+    peers.update(status.last_publication_handle, status.current_count_change);
   }
 
   void on_data_available(fdds::DataReader*) override {
@@ -312,10 +370,10 @@ Reader<T>::Reader(Participant& participant, Callback callback, EndpointOptions o
     impl_->scratch.pixels().reserve(msg::MAX_PIXEL_BYTES);
     impl_->callback_sample.pixels().reserve(msg::MAX_PIXEL_BYTES);
   }
-  // The listener is attached at creation so no sample slips past the callback.
-  fdds::DataReaderListener* listener = impl_->callback ? impl_.get() : nullptr;
-  impl_->reader = impl_->participant->subscriber->create_datareader(
-      topic, qos, listener, listener ? fdds::StatusMask::data_available() : fdds::StatusMask::none());
+  // The listener is attached at creation so no match and no sample slips past it.
+  fdds::StatusMask mask = fdds::StatusMask::subscription_matched();
+  if (impl_->callback) mask << fdds::StatusMask::data_available();
+  impl_->reader = impl_->participant->subscriber->create_datareader(topic, qos, impl_.get(), mask);
   if (!impl_->reader)
     throw DdsError("cannot create the reader of " + topic_name + " with profile '" + profile_name +
                    "' (see the Fast DDS errors above)");
@@ -363,6 +421,11 @@ size_t Reader<T>::matched() const {
   fdds::SubscriptionMatchedStatus status;
   if (impl_->reader->get_subscription_matched_status(status) != ReturnCode_t::RETCODE_OK) return 0;
   return static_cast<size_t>(std::max(0, status.current_count));
+}
+
+template <typename T>
+std::vector<GuidPrefix> Reader<T>::matched_participants() const {
+  return impl_->peers.list();
 }
 
 template <typename T>

@@ -7,6 +7,7 @@
 #include <fastdds/dds/subscriber/qos/SubscriberQos.hpp>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <iomanip>
@@ -149,7 +150,7 @@ Participant::Participant(ParticipantOptions options) : impl_(std::make_shared<Im
   impl_->subscriber = impl_->participant->create_subscriber(subscriber_qos);
   if (!impl_->publisher || !impl_->subscriber)
     throw DdsError("cannot create the publisher/subscriber of participant '" + options.name + "'");
-  spdlog::debug("dds: participant '{}' ({}) on domain {}, partition '{}'", impl_->name, guid_prefix(),
+  spdlog::debug("dds: participant '{}' ({}) on domain {}, partition '{}'", impl_->name, to_string(guid_prefix()),
                 impl_->domain_id, impl_->partition);
 }
 
@@ -160,12 +161,20 @@ const std::string& Participant::name() const { return impl_->name; }
 const std::string& Participant::partition() const { return impl_->partition; }
 const std::string& Participant::profile() const { return impl_->profile; }
 
-std::string Participant::guid_prefix() const {
-  const auto& prefix = impl_->participant->guid().guidPrefix;
+GuidPrefix Participant::guid_prefix() const { return to_guid_prefix(impl_->participant->guid().guidPrefix); }
+
+GuidPrefix to_guid_prefix(const eprosima::fastrtps::rtps::GuidPrefix_t& prefix) {
+  GuidPrefix out;
+  static_assert(sizeof(out) == eprosima::fastrtps::rtps::GuidPrefix_t::size);
+  std::copy(prefix.value, prefix.value + prefix.size, out.begin());
+  return out;
+}
+
+std::string to_string(const GuidPrefix& prefix) {
   std::ostringstream out;
-  for (size_t i = 0; i < prefix.size; ++i) {
+  for (size_t i = 0; i < prefix.size(); ++i) {
     if (i) out << '.';
-    out << std::hex << std::setw(2) << std::setfill('0') << static_cast<int>(prefix.value[i]);
+    out << std::hex << std::setw(2) << std::setfill('0') << static_cast<int>(prefix[i]);
   }
   return out.str();
 }

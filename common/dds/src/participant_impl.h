@@ -8,6 +8,7 @@
 #include <fastdds/dds/subscriber/Subscriber.hpp>
 #include <fastdds/dds/topic/Topic.hpp>
 #include <fastdds/dds/topic/TypeSupport.hpp>
+#include <fastdds/rtps/common/Guid.h>
 
 #include <map>
 #include <mutex>
@@ -34,5 +35,7 @@ struct Participant::Impl {
   std::mutex mutex_;
   std::map<std::string, eprosima::fastdds::dds::Topic*> topics_;
 };
+
+GuidPrefix to_guid_prefix(const eprosima::fastrtps::rtps::GuidPrefix_t& prefix);
 
 }  // namespace ttvla::dds

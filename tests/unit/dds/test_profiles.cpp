@@ -167,5 +167,5 @@ TEST(ParticipantSetup, CreatesWithDomainPartitionAndName) {
   EXPECT_EQ(participant.domain_id(), *options.domain_id);
   EXPECT_EQ(participant.partition(), "from-env");
   EXPECT_EQ(participant.name(), "ttvla-unit");
-  EXPECT_EQ(participant.guid_prefix().substr(0, 5), "01.0f");  // eProsima vendor id
+  EXPECT_EQ(to_string(participant.guid_prefix()).substr(0, 5), "01.0f");  // eProsima vendor id
 }

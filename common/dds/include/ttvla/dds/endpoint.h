@@ -24,6 +24,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace ttvla::dds {
 
@@ -37,6 +38,7 @@ struct EndpointOptions {
 struct SampleMeta {
   int64_t source_timestamp_ns = 0;     // when the writer wrote it
   int64_t reception_timestamp_ns = 0;  // when this reader received it
+  GuidPrefix writer_participant{};     // the participant whose writer wrote it
 };
 
 // Reject counters shared by writers and readers (thread-safe).
@@ -79,6 +81,9 @@ class Writer {
   // when it is written (a reader seeing the writer first is not enough).
   bool wait_for_matched(size_t count, std::chrono::milliseconds timeout) const;
   size_t matched() const;
+  // The participants whose readers this writer has matched, and a wait for one of them.
+  std::vector<GuidPrefix> matched_participants() const;
+  bool wait_for_match_with(const GuidPrefix& participant, std::chrono::milliseconds timeout) const;
 
   uint64_t written() const;  // samples accepted by DDS
   uint64_t reject_count() const;
@@ -115,6 +120,8 @@ class Reader {
 
   bool wait_for_matched(size_t count, std::chrono::milliseconds timeout) const;
   size_t matched() const;
+  // The participants whose writers this reader has matched.
+  std::vector<GuidPrefix> matched_participants() const;
 
   uint64_t received() const;      // valid samples handed to user code
   uint64_t lost() const;          // samples DDS reports lost (best effort gaps, overwritten)
@@ -128,12 +135,12 @@ class Reader {
 };
 
 // The answering side of a lockstep request/answer pair: a policy's actions answering the sim's
-// observations or states. The requester sees only its own side of each match: its writer may
-// have matched our reader before our reader has matched its writer, and a VOLATILE request
-// written in that gap never reaches us. So the answer writer is created only once our reader of
-// requests has matched a writer: a requester that waits for its reader of answers to match us
-// then knows our reader is ready. An answer waits, bounded, for our writer to match a reader,
-// the same gap in the other direction.
+// observations or states. Each side sees only its own half of a match, and a VOLATILE sample
+// written before the receiving half exists never arrives. So the answer writer is created only
+// once our reader of requests has matched a writer: a requester that waits until one
+// participant has both a reader of its requests and a writer of answers matched then knows our
+// reader is ready. An answer waits, bounded, until our writer has matched the requester's own
+// reader (another reader of answers, a learner or a recorder, says nothing about the requester).
 template <typename Answer>
 class AnswerWriter {
  public:
@@ -146,12 +153,13 @@ class AnswerWriter {
   }
   bool is_open() const { return writer_ != nullptr; }
 
-  // The writer for the answer to a request just taken (opened now if the take matched and
-  // received within one wait), after waiting up to `timeout` for it to match a reader: a write
-  // without one is lost, and the requester's own timeout then names the missing answer.
-  Writer<Answer>& ready(std::chrono::milliseconds timeout) {
+  // The writer for the answer to a request just taken from `requester` (SampleMeta's
+  // writer_participant), opened now if the take matched and received within one wait, after
+  // waiting up to `timeout` for it to match the requester: a write before that is lost to it,
+  // and the requester's own timeout then names the missing answer.
+  Writer<Answer>& ready(const GuidPrefix& requester, std::chrono::milliseconds timeout) {
     if (!writer_) writer_ = std::make_unique<Writer<Answer>>(participant_);
-    if (writer_->matched() == 0) writer_->wait_for_matched(1, timeout);
+    writer_->wait_for_match_with(requester, timeout);
     return *writer_;
   }
 

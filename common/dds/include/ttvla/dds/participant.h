@@ -17,6 +17,7 @@
 
 #include <ttvla/dds/topics.h>
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -24,6 +25,11 @@
 #include <string>
 
 namespace ttvla::dds {
+
+// The RTPS GUID prefix that names a participant on the graph: all its endpoints share it, so it
+// tells which endpoints (and which samples) come from the same process.
+using GuidPrefix = std::array<uint8_t, 12>;
+std::string to_string(const GuidPrefix& prefix);  // "01.0f.3c.2a..."
 
 // DDS set-up failures (missing profile file or profile, participant/endpoint creation).
 class DdsError : public std::runtime_error {
@@ -61,7 +67,7 @@ class Participant {
   const std::string& name() const;
   const std::string& partition() const;
   const std::string& profile() const;
-  std::string guid_prefix() const;  // e.g. "01.0f.3c.2a..."
+  GuidPrefix guid_prefix() const;
 
   struct Impl;  // defined in the library; shared with the endpoints
   const std::shared_ptr<Impl>& impl() const { return impl_; }
