@@ -210,6 +210,7 @@ void run_eval(const EvalOptions& o) {
   dds::Writer<msg::EpisodeCommand> commands(participant);
   dds::Reader<msg::EpisodeStatus> statuses(participant);
   dds::Reader<msg::Progress> progress(participant);  // shows that a reward service is on the graph
+  dds::Reader<msg::Action> actions(participant);     // their adapter versions show the learner's updates arrive
   std::vector<std::unique_ptr<ChildProcess>>* arm_services_now = nullptr;
   // A service that dies is restarted (up to --restarts times each) and the episode it disrupted
   // is run again; returns the names of the services restarted now. Before the first episode
@@ -320,10 +321,13 @@ void run_eval(const EvalOptions& o) {
   int successes = 0;
   for (const auto& r : records) successes += r.success;
   // Runs one episode through DDS and returns its record.
-  // Set by run_episode: why its episode does not count (a service died during it), else empty.
+  // Set by run_episode: why its episode does not count (a service died during it), else empty;
+  // and the newest adapter version its actions carried.
   std::string disruption;
+  uint32_t newest_adapter = 0;
   auto run_episode = [&](const std::string& task, const std::string& arm, uint64_t seed, int horizon) {
     disruption.clear();
+    newest_adapter = 0;
     EpisodeRecord rec{task, arm, o.policy, "", seed, next_id++};
     msg::EpisodeCommand c = dds::make_sample<msg::EpisodeCommand>();
     c.episode_id(rec.episode_id);
@@ -336,7 +340,8 @@ void run_eval(const EvalOptions& o) {
     c.kind(msg::START);
     const auto started = Clock::now();
     msg::Progress drained;
-    while (progress.try_take(drained)) {  // leftovers of earlier episodes
+    msg::Action action;
+    while (progress.try_take(drained) || actions.try_take(action)) {  // leftovers of earlier episodes
     }
     auto keep_progress = [&rec](const msg::Progress& p) {
       if (p.episode_id() != rec.episode_id) return;
@@ -361,6 +366,8 @@ void run_eval(const EvalOptions& o) {
         break;
       }
       while (progress.try_take(drained)) keep_progress(drained);
+      while (actions.try_take(action))
+        if (action.episode_id() == rec.episode_id) newest_adapter = std::max(newest_adapter, action.adapter_version());
       if (!statuses.take(s, std::chrono::milliseconds(20))) continue;
       if (s.episode_id() != rec.episode_id) continue;
       if (s.state() == msg::FINISHED || s.state() == msg::FAILED) {
@@ -404,11 +411,33 @@ void run_eval(const EvalOptions& o) {
     // writer may match a reader a little after the reader matched it, and a sample written in
     // between never arrives; the first recorded episode then lost its first progress and stalled
     // on the adapter it never got.
+    //
+    // The warm-up also shows that the whole loop works: every observation got its progress, and
+    // the action due after the first update carried the adapter. Matching is per side and per
+    // pair of participants, so a service that said it was ready may still miss a peer for a
+    // while (seen with DDS Security on a loaded machine); a warm-up that falls short runs again.
     auto ready_for_episodes = [&] {
       wait_for_sim_and_policy();
       if (arm != "ttvla") return;
       wait_for_arm_services(arm_services);
-      run_episode(tasks.front(), arm, o.seed, o.update_interval + 1);
+      constexpr int kWarmups = 6;
+      const int horizon = o.update_interval + 1;
+      for (int attempt = 1;; ++attempt) {
+        const EpisodeRecord warmup = run_episode(tasks.front(), arm, o.seed, horizon);
+        const int scored = static_cast<int>(std::count_if(warmup.progress.begin(), warmup.progress.end(),
+                                                          [](float p) { return p >= 0; }));
+        std::string shortfall;
+        if (!warmup.finished) shortfall = "it did not finish (" + warmup.reason + ")";
+        else if (scored < horizon + 1)
+          shortfall = "progress came for " + std::to_string(scored) + " of its " + std::to_string(horizon + 1) + " observations";
+        else if (newest_adapter < 1)
+          shortfall = "no action carried an adapter (the learner's update did not reach the inference service)";
+        if (shortfall.empty()) return;
+        if (attempt == kWarmups)
+          throw std::runtime_error("the TT-VLA loop on domain " + std::to_string(domain) + " is incomplete after " +
+                                   std::to_string(kWarmups) + " warm-up episodes: in the last, " + shortfall);
+        std::fprintf(stderr, "\nwarm-up episode %d of %d: %s; running it again\n", attempt, kWarmups, shortfall.c_str());
+      }
     };
     ready_for_episodes();
     episodes_started = true;

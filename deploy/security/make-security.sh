@@ -69,7 +69,7 @@ subscribes[reward]="ttvla/sim_state ttvla/observation ttvla/episode_command"
 publishes[learner]="ttvla/lora_delta"
 subscribes[learner]="ttvla/observation ttvla/action ttvla/progress ttvla/episode_command"
 publishes[eval]="ttvla/episode_command"
-subscribes[eval]="ttvla/episode_status ttvla/progress"
+subscribes[eval]="ttvla/episode_status ttvla/progress ttvla/action"
 publishes[record]=""
 subscribes[record]="ttvla/*"
 

@@ -50,6 +50,13 @@ class LearnerService {
     while (!shutdown_requested() && std::chrono::steady_clock::now() < deadline &&
            !(observations_.matched() && actions_.matched() && progress_.matched() && deltas_.matched()))
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    std::string missing;
+    for (const auto& [matched, what] : {std::pair{observations_.matched(), "a sim (observations)"},
+                                        {actions_.matched(), "an inference service (actions)"},
+                                        {progress_.matched(), "a reward service (progress)"},
+                                        {deltas_.matched(), "a reader of adapters"}})
+      if (!matched) missing += (missing.empty() ? "" : ", ") + std::string(what);
+    if (!missing.empty()) spdlog::warn("not matched after 60 s: {}; going on, episodes may lose their first steps", missing);
     spdlog::info("ready on domain {}: base model {}, K {}, lr {}, eps {}, advantage {}, LoRA {} (r {}, alpha {})",
                  participant_.domain_id(), learner_.base_model_id(), options_.learner.buffer.batch_size,
                  options_.learner.ppo.adam.lr, options_.learner.ppo.clip_eps, options_.advantage, options_.lora_layers,
