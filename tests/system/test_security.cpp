@@ -54,17 +54,26 @@ TEST_F(Security, TtvlaEpisodeRunsAuthenticatedAndEncrypted) {
   ttvla::testing::Service eval("ttvla", {"eval", "--policy", "vla", "--arms", "ttvla", "--suite", "training", "--trials",
                                          "1", "--horizon", "16", "--out", out},
                                (root_ / "eval.log").string());
-  ASSERT_EQ(eval.wait_exit(180s), 0) << eval.log();
+  // Every service's log, for a failure's message (the folder goes away with the suite).
+  auto logs = [&] {
+    std::string all = eval.log();
+    for (const auto& f : std::filesystem::directory_iterator(out + "/logs")) {
+      std::ifstream in(f.path());
+      all += "\n--- " + f.path().filename().string() + "\n" + std::string(std::istreambuf_iterator<char>(in), {});
+    }
+    return all;
+  };
+  ASSERT_EQ(eval.wait_exit(180s), 0) << logs();
   std::ifstream records(out + "/episodes.jsonl");
   std::string line;
-  ASSERT_TRUE(std::getline(records, line)) << eval.log();
+  ASSERT_TRUE(std::getline(records, line)) << logs();
   const nlohmann::json episode = nlohmann::json::parse(line);
   EXPECT_TRUE(episode["finished"].get<bool>()) << line;
-  EXPECT_EQ(episode["progress"].size(), 17u) << line;
+  EXPECT_EQ(episode["progress"].size(), 17u) << line << logs();
   std::ifstream inference_log(out + "/logs/ttvla-inference.log");
   const std::string inference(std::istreambuf_iterator<char>(inference_log), {});
-  EXPECT_NE(inference.find("adapters applied"), std::string::npos) << inference;
-  EXPECT_EQ(inference.find("adapters applied 0"), std::string::npos) << "the learner's adapters crossed: " << inference;
+  EXPECT_NE(inference.find("adapters applied"), std::string::npos) << logs();
+  EXPECT_EQ(inference.find("adapters applied 0"), std::string::npos) << "the learner's adapters crossed: " << logs();
 }
 
 // A secure sim, and would-be controllers: another CA's certificate, none at all, and (the
@@ -84,8 +93,8 @@ TEST_F(Security, ParticipantsWithoutAValidCertificateNeverMeetTheServices) {
   EXPECT_FALSE(meets_sim(5s)) << "a participant certified by another CA met the sim";
   unsetenv("TTVLA_SECURITY_DIR");
   EXPECT_FALSE(meets_sim(3s)) << "a participant without security met the sim";
-  use("good", "eval");
-  EXPECT_TRUE(meets_sim(15s)) << "the evaluator's own identity must meet the sim: " << sim.log();
+  use("good", "eval");  // 60 s: handshakes under a loaded test run have taken over 15 s
+  EXPECT_TRUE(meets_sim(60s)) << "the evaluator's own identity must meet the sim: " << sim.log();
 }
 
 TEST_F(Security, ValidCertificateWithoutPermissionCannotPublishAdaptersOrActions) {
