@@ -3,14 +3,18 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <thread>
 #include <nlohmann/json.hpp>
 
+#include "ttvla/dds/endpoint.h"
 #include "ttvla/sim/dataset.h"
 #include "../support/scratch.h"
+#include "../support/service.h"
 
 TEST(Eval, ExpertRunsASuiteThroughDdsAndWritesResults) {
   const std::string out = ::testing::TempDir() + "ttvla-eval-" + std::to_string(getpid());
@@ -186,4 +190,50 @@ TEST(Eval, WorkersShareTheEpisodesAndTheirResultsAreMerged) {
   std::ifstream again(out + "/results.json");
   EXPECT_EQ(nlohmann::json::parse(again)["tasks"][0]["seeds"], (std::vector<int>{10, 11, 12, 13}));
   std::filesystem::remove_all(out);
+}
+
+// The TT-VLA warm-up must show the whole loop: here the progress publisher (this test, standing in
+// for a reward service that has not yet matched the sim) ignores the first episode it sees, so
+// that warm-up falls short, runs again, and the recorded episode has every progress.
+TEST(Eval, AWarmUpThatFallsShortOfTheWholeLoopRunsAgain) {
+  using namespace ttvla;
+  ttvla::testing::isolate_dds("eval-warmup");
+  const std::string out = ::testing::TempDir() + "ttvla-eval-warmup-" + std::to_string(getpid());
+  std::filesystem::remove_all(out);
+  dds::Participant participant({.name = "test-progress"});
+  dds::Reader<msg::Observation> observations(participant);
+  dds::Writer<msg::Progress> progress(participant);
+  std::atomic<bool> stop{false};
+  std::thread estimator([&] {
+    msg::Observation o;
+    uint64_t ignored = 0;
+    while (!stop) {
+      if (!observations.take(o, std::chrono::milliseconds(100))) continue;
+      if (ignored == 0) ignored = o.episode_id();
+      if (o.episode_id() == ignored) continue;
+      msg::Progress& p = progress.sample();
+      p.episode_id(o.episode_id());
+      p.step(o.step());
+      p.progress(0.5f);
+      p.estimator("test");
+      p.latency_us(0);
+      (void)progress.write(p);
+    }
+  });
+  const int rc = std::system((std::string(TTVLA_BINARY_DIR) + "/bin/ttvla eval --policy vla --arms ttvla --estimator external "
+                              "--suite training --trials 1 --horizon 9 --out " + out + " > " + out + ".log 2>&1").c_str());
+  stop = true;
+  estimator.join();
+  std::ifstream log_file(out + ".log");
+  const std::string log(std::istreambuf_iterator<char>(log_file), {});
+  ASSERT_EQ(rc, 0) << log;
+  EXPECT_NE(log.find("warm-up episode 1 of 6: progress came for 0 of its 10 observations; running it again"),
+            std::string::npos) << log;
+  std::ifstream records(out + "/episodes.jsonl");
+  std::string line;
+  ASSERT_TRUE(std::getline(records, line)) << log;
+  const nlohmann::json r = nlohmann::json::parse(line);
+  EXPECT_TRUE(r["finished"].get<bool>()) << line;
+  ASSERT_EQ(r["progress"].size(), 10u) << line;
+  for (const auto& p : r["progress"]) EXPECT_EQ(p.get<float>(), 0.5f) << line;
 }
