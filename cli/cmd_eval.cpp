@@ -432,11 +432,18 @@ void run_eval(const EvalOptions& o) {
           shortfall = "progress came for " + std::to_string(scored) + " of its " + std::to_string(horizon + 1) + " observations";
         else if (newest_adapter < 1)
           shortfall = "no action carried an adapter (the learner's update did not reach the inference service)";
-        if (shortfall.empty()) return;
+        if (shortfall.empty()) {
+          std::fprintf(stderr, "\nwarm-up episode %d of %d: the whole loop answered; the episodes start\n", attempt, kWarmups);
+          return;
+        }
         if (attempt == kWarmups)
           throw std::runtime_error("the TT-VLA loop on domain " + std::to_string(domain) + " is incomplete after " +
                                    std::to_string(kWarmups) + " warm-up episodes: in the last, " + shortfall);
         std::fprintf(stderr, "\nwarm-up episode %d of %d: %s; running it again\n", attempt, kWarmups, shortfall.c_str());
+        if (!disruption.empty()) {  // a service was restarted: wait until it has joined again
+          wait_for_sim_and_policy();
+          wait_for_arm_services(arm_services);
+        }
       }
     };
     ready_for_episodes();

@@ -7,6 +7,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <regex>
 #include <set>
 #include <sstream>
 
@@ -57,9 +58,17 @@ class Faults : public ::testing::Test {
         "ttvla", std::vector<std::string>{"eval", "--policy", "vla", "--arms", "ttvla", "--suite", "training", "--trials",
                                           "2", "--horizon", "40", "--out", out()},
         (dir_ / "eval.log").string());
-    // The inference service logs each episode it starts: the warm-up, then the first recorded one.
+    // The eval says how many warm-up episodes it took; the inference service logs each episode
+    // it starts, so the next one after those is the first recorded one.
     const auto deadline = std::chrono::steady_clock::now() + 60s;
-    while (count(read_file(out() + "/logs/ttvla-inference.log"), ", lockstep") < 2 && std::chrono::steady_clock::now() < deadline)
+    const std::regex warmed_up("warm-up episode ([0-9]+) of [0-9]+: the whole loop answered");
+    std::smatch m;
+    std::string log;
+    while (!std::regex_search(log = eval_->log(), m, warmed_up) && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(20ms);
+    const size_t warmups = m.empty() ? 1 : std::stoul(m[1].str());
+    while (count(read_file(out() + "/logs/ttvla-inference.log"), ", lockstep") < warmups + 1 &&
+           std::chrono::steady_clock::now() < deadline)
       std::this_thread::sleep_for(20ms);
     std::this_thread::sleep_for(300ms);  // a few steps into it
     const pid_t pid = child_named(eval_->pid(), victim);

@@ -108,7 +108,8 @@ ShmCleanResult clean_shared_memory(const std::string& directory) {
     } else if (is_port_name(name) && !std::binary_search(names.begin(), names.end(), name + "_el")) {
       // A port whose last listener exited (Fast DDS removes the lock but leaves the port and its
       // semaphore): nobody listens on it, since every live listener holds the port's lock.
-      if (is_young(dir / name)) continue;
+      // Looked at again now: a listener that opened the port since the listing created its lock.
+      if (is_young(dir / name) || fs::exists(dir / (name + "_el"), ec)) continue;
       remove_file(dir / name, result);
       remove_file(dir / ("sem." + name + "_mutex"), result);
     } else if (starts_with(name, "fast_datasharing_")) {
