@@ -106,8 +106,16 @@ TEST_F(InferenceServiceTest, ServesRejectsAndAppliesAdaptersThroughDds) {
   ASSERT_TRUE(raw_obs.wait_for_matched(30s));
   ASSERT_TRUE(raw_delta.wait_for_matched(30s));
 
-  ASSERT_TRUE(commands.write(start(1, 5)));
+  // The service counts learners (writers of adapters) when an episode starts, and one that
+  // joins mid-episode stops its adapter waits for that episode. Under load its reader may match
+  // our second writer late, so probe episodes run until it has counted both.
   msg::Action a;
+  for (uint64_t probe = 1000; service.log().find("(a writer of ttvla/lora_delta; 2 now)") == std::string::npos; ++probe) {
+    ASSERT_LT(probe, 1100u) << service.log();
+    ASSERT_TRUE(commands.write(start(probe, 5)));
+    ASSERT_TRUE(ask(observations, actions, observation(probe, 0), a));
+  }
+  ASSERT_TRUE(commands.write(start(1, 5)));
   ASSERT_TRUE(ask(observations, actions, observation(1, 0), a));
   EXPECT_EQ(a.adapter_version(), 0u);
   EXPECT_LT(a.logp(), 0.0f);
