@@ -160,6 +160,18 @@ void finish_report(const EvalOptions& o, const sim::TaskSuite& suite, const std:
               o.out.c_str(), records.size());
 }
 
+// Why a TT-VLA warm-up episode of `horizon` steps shows the loop incomplete, or empty when it
+// does not: it finished, each of its observations got a progress, and an action carried an
+// adapter (`newest_adapter`, the newest version its actions carried).
+std::string warmup_shortfall(const EpisodeRecord& warmup, int horizon, uint32_t newest_adapter) {
+  const auto scored = std::count_if(warmup.progress.begin(), warmup.progress.end(), [](float p) { return p >= 0; });
+  if (!warmup.finished) return "it did not finish (" + warmup.reason + ")";
+  if (scored < horizon + 1)
+    return "progress came for " + std::to_string(scored) + " of its " + std::to_string(horizon + 1) + " observations";
+  if (newest_adapter < 1) return "no action carried an adapter (the learner's update did not reach the inference service)";
+  return "";
+}
+
 void run_eval(const EvalOptions& o) {
   if (o.trials <= 0) throw std::invalid_argument("--trials must be > 0");
   if (o.out.empty()) throw std::invalid_argument("--out is required");
@@ -417,21 +429,14 @@ void run_eval(const EvalOptions& o) {
     // pair of participants, so a service that said it was ready may still miss a peer for a
     // while (seen with DDS Security on a loaded machine); a warm-up that falls short runs again.
     auto ready_for_episodes = [&] {
-      wait_for_sim_and_policy();
-      if (arm != "ttvla") return;
-      wait_for_arm_services(arm_services);
       constexpr int kWarmups = 6;
-      const int horizon = o.update_interval + 1;
       for (int attempt = 1;; ++attempt) {
-        const EpisodeRecord warmup = run_episode(tasks.front(), arm, o.seed, horizon);
-        const int scored = static_cast<int>(std::count_if(warmup.progress.begin(), warmup.progress.end(),
-                                                          [](float p) { return p >= 0; }));
-        std::string shortfall;
-        if (!warmup.finished) shortfall = "it did not finish (" + warmup.reason + ")";
-        else if (scored < horizon + 1)
-          shortfall = "progress came for " + std::to_string(scored) + " of its " + std::to_string(horizon + 1) + " observations";
-        else if (newest_adapter < 1)
-          shortfall = "no action carried an adapter (the learner's update did not reach the inference service)";
+        // At once when nothing changed since the last attempt; after a restart, until it joined.
+        wait_for_sim_and_policy();
+        if (arm != "ttvla") return;
+        wait_for_arm_services(arm_services);
+        const EpisodeRecord warmup = run_episode(tasks.front(), arm, o.seed, o.update_interval + 1);
+        const std::string shortfall = warmup_shortfall(warmup, o.update_interval + 1, newest_adapter);
         if (shortfall.empty()) {
           std::fprintf(stderr, "\nwarm-up episode %d of %d: the whole loop answered; the episodes start\n", attempt, kWarmups);
           return;
@@ -440,10 +445,6 @@ void run_eval(const EvalOptions& o) {
           throw std::runtime_error("the TT-VLA loop on domain " + std::to_string(domain) + " is incomplete after " +
                                    std::to_string(kWarmups) + " warm-up episodes: in the last, " + shortfall);
         std::fprintf(stderr, "\nwarm-up episode %d of %d: %s; running it again\n", attempt, kWarmups, shortfall.c_str());
-        if (!disruption.empty()) {  // a service was restarted: wait until it has joined again
-          wait_for_sim_and_policy();
-          wait_for_arm_services(arm_services);
-        }
       }
     };
     ready_for_episodes();

@@ -46,17 +46,20 @@ class LearnerService {
     // Ready once the whole loop is on the graph: a sim (observations), an inference service
     // (actions, and a reader of adapters) and a reward service (progress). An episode that
     // started earlier would have lost its first steps here. `ttvla eval` waits for this line.
+    auto missing = [&] {  // what is not on the graph yet, in words
+      std::string out;
+      for (const auto& [matched, what] : {std::pair{observations_.matched(), "a sim (observations)"},
+                                          {actions_.matched(), "an inference service (actions)"},
+                                          {progress_.matched(), "a reward service (progress)"},
+                                          {deltas_.matched(), "a reader of adapters"}})
+        if (!matched) out += (out.empty() ? "" : ", ") + std::string(what);
+      return out;
+    };
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
-    while (!shutdown_requested() && std::chrono::steady_clock::now() < deadline &&
-           !(observations_.matched() && actions_.matched() && progress_.matched() && deltas_.matched()))
+    while (!shutdown_requested() && std::chrono::steady_clock::now() < deadline && !missing().empty())
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    std::string missing;
-    for (const auto& [matched, what] : {std::pair{observations_.matched(), "a sim (observations)"},
-                                        {actions_.matched(), "an inference service (actions)"},
-                                        {progress_.matched(), "a reward service (progress)"},
-                                        {deltas_.matched(), "a reader of adapters"}})
-      if (!matched) missing += (missing.empty() ? "" : ", ") + std::string(what);
-    if (!missing.empty()) spdlog::warn("not matched after 60 s: {}; going on, episodes may lose their first steps", missing);
+    if (const std::string absent = missing(); !absent.empty() && !shutdown_requested())
+      spdlog::warn("not matched after 60 s: {}; going on, episodes may lose their first steps", absent);
     spdlog::info("ready on domain {}: base model {}, K {}, lr {}, eps {}, advantage {}, LoRA {} (r {}, alpha {})",
                  participant_.domain_id(), learner_.base_model_id(), options_.learner.buffer.batch_size,
                  options_.learner.ppo.adam.lr, options_.learner.ppo.clip_eps, options_.advantage, options_.lora_layers,

@@ -105,11 +105,11 @@ ShmCleanResult clean_shared_memory(const std::string& directory) {
       remove_file(dir / base, result);
       remove_file(lock, result);
       if (starts_with(base, "fastrtps_port")) remove_file(dir / ("sem." + base + "_mutex"), result);
-    } else if (is_port_name(name) && !std::binary_search(names.begin(), names.end(), name + "_el")) {
+    } else if (is_port_name(name) && !fs::exists(dir / (name + "_el"), ec)) {
       // A port whose last listener exited (Fast DDS removes the lock but leaves the port and its
-      // semaphore): nobody listens on it, since every live listener holds the port's lock.
-      // Looked at again now: a listener that opened the port since the listing created its lock.
-      if (is_young(dir / name) || fs::exists(dir / (name + "_el"), ec)) continue;
+      // semaphore): nobody listens on it, since every live listener holds the port's lock. The
+      // lock is looked for now, not in the listing: a listener may have opened the port since.
+      if (is_young(dir / name)) continue;
       remove_file(dir / name, result);
       remove_file(dir / ("sem." + name + "_mutex"), result);
     } else if (starts_with(name, "fast_datasharing_")) {
