@@ -22,6 +22,7 @@
 #include "commands.h"
 #include "process.h"
 #include "ttvla/bridge/sim_messages.h"
+#include "ttvla/dds/domain_lease.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/latency.h"
 #include "ttvla/dds/participant.h"
@@ -85,6 +86,8 @@ double measure_sgemm_gflops() {
 }
 
 void run_bench_sim(const BenchOptions& o) {
+  dds::DomainLease lease;  // the benchmark's DDS peers meet on a domain of its own
+  const uint32_t domain = dds::domain_from_env_or_lease(lease);
   const sim::Catalog catalog = sim::load_catalog(o.files.catalog);
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   nlohmann::json j;
@@ -117,7 +120,7 @@ void run_bench_sim(const BenchOptions& o) {
   if (echo.empty()) throw std::runtime_error("ttvla-dds-latency not found next to ttvla (build it)");
   {
     dds::LatencyOptions peer_options;
-    peer_options.domain_id = dds::domain_id_from_env(100 + getpid() % 100);
+    peer_options.domain_id = domain;
     peer_options.partition = "ttvla-bench-" + std::to_string(getpid());
     const std::string log = "/tmp/ttvla-bench-peer-" + std::to_string(getpid()) + ".log";
     ChildProcess peer(echo, dds::latency_echo_arguments(peer_options), log);
@@ -167,7 +170,7 @@ void run_bench_sim(const BenchOptions& o) {
     dds::LatencyOptions latency_options;
     latency_options.samples = 500;
     latency_options.echo_executable = echo;
-    latency_options.domain_id = dds::domain_id_from_env(100 + getpid() % 100);
+    latency_options.domain_id = domain;
     const dds::LatencyResult latency = dds::measure_observation_latency(latency_options);
     j["obs_latency_us_p50"] = latency.one_way_us.p50;
     j["obs_latency_us_p99"] = latency.one_way_us.p99;

@@ -22,6 +22,7 @@
 #include "eval_report.h"
 #include "process.h"
 #include "ttvla/common/shutdown.h"
+#include "ttvla/dds/domain_lease.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/shm.h"
 #include "ttvla/policy/actor.h"
@@ -172,6 +173,12 @@ std::string warmup_shortfall(const EpisodeRecord& warmup, int horizon, uint32_t 
   return "";
 }
 
+// The run's first DDS domain: --domain, else $TTVLA_DOMAIN, else leased for as long as `lease`
+// lives, so that concurrent runs never share one.
+int run_domain(const EvalOptions& o, uint32_t count, dds::DomainLease& lease) {
+  return o.domain >= 0 ? o.domain : static_cast<int>(dds::domain_from_env_or_lease(lease, count));
+}
+
 void run_eval(const EvalOptions& o) {
   if (o.trials <= 0) throw std::invalid_argument("--trials must be > 0");
   if (o.out.empty()) throw std::invalid_argument("--out is required");
@@ -193,9 +200,8 @@ void run_eval(const EvalOptions& o) {
   dds::clean_shared_memory();
 
   // Each run gets its own DDS domain unless told otherwise, so concurrent runs never cross-talk.
-  const int domain = o.domain >= 0 ? o.domain
-                                   : (std::getenv("TTVLA_DOMAIN") ? std::atoi(std::getenv("TTVLA_DOMAIN"))
-                                                                  : 100 + static_cast<int>(getpid() % 100));
+  dds::DomainLease lease;
+  const int domain = run_domain(o, 1, lease);
   setenv("TTVLA_DOMAIN", std::to_string(domain).c_str(), 1);
   const std::string bin = executable_dir();
   std::vector<std::unique_ptr<ChildProcess>> services;
@@ -483,9 +489,8 @@ void run_eval_workers(const EvalOptions& o) {
   const std::vector<std::string> arms = split(o.arms, ',');
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
   const std::vector<std::string> tasks = suite.resolve_suite(o.suite);
-  const int base = o.domain >= 0 ? o.domain
-                                 : (std::getenv("TTVLA_DOMAIN") ? std::atoi(std::getenv("TTVLA_DOMAIN"))
-                                                                : 100 + static_cast<int>(getpid() % 100));
+  dds::DomainLease lease;
+  const int base = run_domain(o, static_cast<uint32_t>(o.workers), lease);
   const std::string merged_path = episodes_path(o);
   std::filesystem::create_directories(o.out + "/workers");
   auto worker_log = [&](int i) { return o.out + "/workers/" + std::to_string(i) + "/episodes.jsonl"; };

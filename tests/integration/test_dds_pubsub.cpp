@@ -15,6 +15,7 @@
 #include "ttvla/common/rng.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/shm.h"
+#include "../support/domain.h"
 #include "../support/raw_writer.h"
 
 using namespace ttvla;
@@ -28,7 +29,7 @@ class DdsPubSub : public ::testing::Test {
  protected:
   void SetUp() override {
     clean_shared_memory();
-    domain_ = 140 + static_cast<uint32_t>(::getpid() % 40);
+    domain_ = static_cast<uint32_t>(ttvla::testing::test_domain());
     partition_ = std::string("it-") + std::to_string(::getpid()) + "-" +
                  ::testing::UnitTest::GetInstance()->current_test_info()->name();
   }

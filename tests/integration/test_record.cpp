@@ -316,7 +316,7 @@ TEST(McapCli, TruncatedRecordingIsRefusedClearlyAndRecoverKeepsItsCompleteChunks
   std::filesystem::copy_file(kGolden, truncated, std::filesystem::copy_options::overwrite_existing);
   std::filesystem::resize_file(truncated, std::filesystem::file_size(kGolden) * 6 / 10);
 
-  for (const std::string& cmd : {" mcap info ", " mcap verify ", " replay "}) {
+  for (const char* cmd : {" mcap info ", " mcap verify ", " replay "}) {
     const CommandResult r = run(kBin + cmd + truncated);
     EXPECT_EQ(r.status, 1) << cmd << r.output;
     EXPECT_NE(r.output.find(truncated), std::string::npos) << "the error names the file: " << r.output;

@@ -1,6 +1,7 @@
 // Test support for system tests: a service executable as a child process (SIGTERM and reap on
-// destruction, output optionally to a log file the test can poll), and a DDS domain and partition
-// of the test's own so parallel tests never cross-talk.
+// destruction; output optionally to a log file that the test can poll and that a failed test
+// prints), and a DDS domain (leased) and partition of the test's own so parallel tests never
+// cross-talk.
 #pragma once
 
 #include <fcntl.h>
@@ -12,6 +13,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <iostream>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -19,6 +21,7 @@
 #include <vector>
 
 #include "ttvla/dds/shm.h"
+#include "domain.h"
 
 extern char** environ;
 
@@ -37,7 +40,7 @@ class Service {
 
  private:
   Service(const std::string& path, std::vector<std::string> args, std::string log_path, int)
-      : log_path_(std::move(log_path)) {
+      : path_(path), log_path_(std::move(log_path)) {
     std::vector<char*> argv{const_cast<char*>(path.c_str())};
     for (auto& a : args_ = std::move(args)) argv.push_back(a.data());
     argv.push_back(nullptr);
@@ -53,15 +56,17 @@ class Service {
 
  public:
   ~Service() {
-    if (pid_ <= 0) return;
-    kill(pid_, SIGTERM);
-    int status = 0;
-    for (int i = 0; i < 300 && waitpid(pid_, &status, WNOHANG) == 0; ++i)
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    if (waitpid(pid_, &status, WNOHANG) == 0) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, &status, 0);
+    if (pid_ > 0) {
+      kill(pid_, SIGTERM);
+      int status = 0;
+      for (int i = 0; i < 300 && waitpid(pid_, &status, WNOHANG) == 0; ++i)
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      if (waitpid(pid_, &status, WNOHANG) == 0) {
+        kill(pid_, SIGKILL);
+        waitpid(pid_, &status, 0);
+      }
     }
+    if (::testing::Test::HasFailure() && !log_path_.empty()) print_log_tail();
   }
   Service(const Service&) = delete;
   Service& operator=(const Service&) = delete;
@@ -89,6 +94,18 @@ class Service {
     ss << in.rdbuf();
     return ss.str();
   }
+  // What a failed test shows of each of its services: the end of the log, after the service
+  // stopped (a failure that names no log is then still explained).
+  void print_log_tail() const {
+    constexpr size_t kTail = 6000;
+    const std::string text = log();
+    std::string command = path_.substr(path_.find_last_of('/') + 1);
+    for (const auto& a : args_) command += " " + a;
+    std::cerr << "---- " << command << " (log " << log_path_ << ")" << (text.size() > kTail ? ", last part" : "")
+              << " ----\n"
+              << (text.size() > kTail ? text.substr(text.size() - kTail) : text) << "---- end ----\n";
+  }
+
   // Waits until the log contains `text` (the service logs as it goes); false on timeout.
   bool wait_for_log(const std::string& text, std::chrono::milliseconds timeout) const {
     const auto deadline = std::chrono::steady_clock::now() + timeout;
@@ -101,6 +118,7 @@ class Service {
 
  private:
   pid_t pid_ = -1;
+  std::string path_;
   std::vector<std::string> args_;
   std::string log_path_;
 };
@@ -108,8 +126,7 @@ class Service {
 // Sets TTVLA_DOMAIN and TTVLA_PARTITION for this test process and its children; returns the domain.
 inline int isolate_dds(const std::string& partition_prefix) {
   ttvla::dds::clean_shared_memory();
-  const char* base = std::getenv("TTVLA_DOMAIN_BASE");
-  const int domain = (base ? std::atoi(base) : 40) + 1 + static_cast<int>(getpid() % 50);
+  const int domain = test_domain();
   setenv("TTVLA_DOMAIN", std::to_string(domain).c_str(), 1);
   // A partition per call: the services of an earlier test in this process may still be known to
   // DDS (lease 3 s) after they exited, and must not match the next test's endpoints.

@@ -21,6 +21,7 @@
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/latency.h"
 #include "ttvla/dds/shm.h"
+#include "../support/domain.h"
 
 extern char** environ;
 
@@ -84,7 +85,7 @@ class DdsProcesses : public ::testing::Test {
     tool_ = latency_tool();
     ASSERT_FALSE(tool_.empty()) << "ttvla-dds-latency is not built under " << TTVLA_BINARY_DIR
                                 << " (build the 'all' target before the system tests)";
-    options_.domain_id = 180 + static_cast<uint32_t>(::getpid() % 40);
+    options_.domain_id = static_cast<uint32_t>(ttvla::testing::test_domain());
     options_.partition = std::string("sys-") + std::to_string(::getpid()) + "-" +
                          ::testing::UnitTest::GetInstance()->current_test_info()->name();
   }

@@ -36,8 +36,7 @@ class MultiHost : public ::testing::Test {
     down();  // whatever an earlier run with this pid left
     ASSERT_EQ(run(kHosts + " up " + prefix_ + " " + std::to_string(kHostCount)), 0) << "could not make the hosts";
     up_ = true;
-    const char* base = std::getenv("TTVLA_DOMAIN_BASE");
-    setenv("TTVLA_DOMAIN", std::to_string((base ? std::atoi(base) : 40) + 60 + getpid() % 40).c_str(), 1);
+    setenv("TTVLA_DOMAIN", std::to_string(ttvla::testing::test_domain()).c_str(), 1);
     setenv("TTVLA_PARTICIPANT_PROFILE", "ttvla_participant_udp", 1);
     setenv("ROS_DISCOVERY_SERVER", "10.66.0.1:11811", 1);
     unsetenv("TTVLA_PARTITION");

@@ -2,6 +2,9 @@
 #include "ttvla/dds/shm.h"
 
 #include <fcntl.h>
+#include <semaphore.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
 #include <sys/file.h>
 #include <unistd.h>
 
@@ -29,6 +32,13 @@ bool is_port_name(const std::string& name) {
   const std::string prefix = "fastrtps_port";
   return starts_with(name, prefix) && name.size() > prefix.size() &&
          name.find_first_not_of("0123456789", prefix.size()) == std::string::npos;
+}
+
+// The port a file belongs to: the port itself or its lock ("fastrtps_port7411_el"); else "".
+std::string port_of(const std::string& name) {
+  if (is_port_name(name)) return name;
+  if (ends_with(name, "_el") && is_port_name(name.substr(0, name.size() - 3))) return name.substr(0, name.size() - 3);
+  return {};
 }
 
 // True when some process holds a lock on `path` (flock locks of other open files conflict even
@@ -80,6 +90,60 @@ void remove_file(const fs::path& path, ShmCleanResult& result) {
   if (fs::remove(path, ec)) result.removed_files.push_back(path.string());
 }
 
+// Fast DDS opens, creates and resets a port only while it holds the port's named mutex, a POSIX
+// named semaphore (<dir>/sem.fastrtps_port<N>_mutex, a sem_t in a file). Holding it makes our
+// "nobody listens here" and the removal one step for every Fast DDS process: without it, a
+// listener could open the port between the two and be left on a removed segment, deaf to every
+// peer that opens the port afresh.
+class PortMutex {
+ public:
+  explicit PortMutex(const fs::path& path) {
+    fd_ = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
+    struct stat st {};
+    if (fd_ < 0 || ::fstat(fd_, &st) != 0 || st.st_size < static_cast<off_t>(sizeof(sem_t))) return;
+    void* map = ::mmap(nullptr, sizeof(sem_t), PROT_READ | PROT_WRITE, MAP_SHARED, fd_, 0);
+    if (map == MAP_FAILED) return;
+    sem_ = static_cast<sem_t*>(map);
+    held_ = ::sem_trywait(sem_) == 0;
+  }
+  ~PortMutex() {
+    if (held_) ::sem_post(sem_);
+    if (sem_) ::munmap(sem_, sizeof(sem_t));
+    if (fd_ >= 0) ::close(fd_);
+  }
+  PortMutex(const PortMutex&) = delete;
+  PortMutex& operator=(const PortMutex&) = delete;
+  bool held() const { return held_; }
+
+ private:
+  int fd_ = -1;
+  sem_t* sem_ = nullptr;
+  bool held_ = false;
+};
+
+// fastrtps_port<N>: removed with its lock when no listener holds the lock (or there is no lock,
+// the state Fast DDS leaves when the last listener exits), all under the port's mutex. The
+// semaphore itself stays: another process may be waiting on it (32 bytes).
+void clean_port(const fs::path& dir, const std::string& port, ShmCleanResult& result) {
+  const fs::path lock = dir / (port + "_el");
+  std::error_code ec;
+  const PortMutex mutex(dir / ("sem." + port + "_mutex"));
+  if (!mutex.held()) {  // being opened now, or made by a process that is not Fast DDS 2.x
+    ++result.in_use;
+    return;
+  }
+  if (fs::exists(lock, ec)) {
+    if (is_young(lock) || is_locked(lock)) {
+      ++result.in_use;
+      return;
+    }
+  } else if (is_young(dir / port)) {
+    return;
+  }
+  remove_file(dir / port, result);
+  remove_file(lock, result);
+}
+
 }  // namespace
 
 ShmCleanResult clean_shared_memory(const std::string& directory) {
@@ -92,26 +156,21 @@ ShmCleanResult clean_shared_memory(const std::string& directory) {
 
   std::set<unsigned> live;
   bool live_known = false;
+  std::set<std::string> ports;  // looked at already (a port and its lock both lead to it)
   const fs::path dir(directory);
   for (const std::string& name : names) {
-    if (starts_with(name, "fastrtps_") && ends_with(name, "_el")) {
-      // A transport segment (fastrtps_<16 hex>) or port (fastrtps_port<N>) and its lock.
+    if (const std::string port = port_of(name); !port.empty()) {
+      if (ports.insert(port).second) clean_port(dir, port, result);
+    } else if (starts_with(name, "fastrtps_") && ends_with(name, "_el")) {
+      // A transport segment (fastrtps_<16 hex>) and its lock, held by its owner from creation to
+      // exit. Segment names are random, so nobody opens a dead owner's segment again.
       const fs::path lock = dir / name;
       if (is_young(lock) || is_locked(lock)) {
         ++result.in_use;
         continue;
       }
-      const std::string base = name.substr(0, name.size() - 3);
-      remove_file(dir / base, result);
+      remove_file(dir / name.substr(0, name.size() - 3), result);
       remove_file(lock, result);
-      if (starts_with(base, "fastrtps_port")) remove_file(dir / ("sem." + base + "_mutex"), result);
-    } else if (is_port_name(name) && !fs::exists(dir / (name + "_el"), ec)) {
-      // A port whose last listener exited (Fast DDS removes the lock but leaves the port and its
-      // semaphore): nobody listens on it, since every live listener holds the port's lock. The
-      // lock is looked for now, not in the listing: a listener may have opened the port since.
-      if (is_young(dir / name)) continue;
-      remove_file(dir / name, result);
-      remove_file(dir / ("sem." + name + "_mutex"), result);
     } else if (starts_with(name, "fast_datasharing_")) {
       unsigned bits = 0;
       if (!datasharing_pid_bits(name, bits) || is_young(dir / name)) continue;

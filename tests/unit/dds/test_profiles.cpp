@@ -16,6 +16,7 @@
 #include "ttvla/dds/participant.h"
 #include "ttvla/dds/shm.h"
 #include "ttvla/dds/topics.h"
+#include "../../support/domain.h"
 
 using namespace ttvla::dds;
 using eprosima::fastrtps::xmlparser::XMLP_ret;
@@ -161,7 +162,7 @@ TEST(ParticipantSetup, CreatesWithDomainPartitionAndName) {
   ::setenv("TTVLA_PARTITION", "from-env", 1);
   ParticipantOptions options;
   options.name = "ttvla-unit";
-  options.domain_id = 100 + static_cast<uint32_t>(::getpid() % 100);
+  options.domain_id = static_cast<uint32_t>(ttvla::testing::test_domain());
   Participant participant(options);
   ::unsetenv("TTVLA_PARTITION");
   EXPECT_EQ(participant.domain_id(), *options.domain_id);

@@ -17,10 +17,13 @@ struct ShmCleanResult {
 };
 
 // Removes leftovers of dead processes only, so it is safe while other DDS processes run:
-//  * fastrtps_<id> segments and fastrtps_port<N> ports whose "_el" lock file no live process
-//    holds (the check `fastdds shm clean` makes; locks younger than 2 s are left alone so that a
-//    starting process is never raced), with their lock and semaphore files;
-//  * fastrtps_port<N> ports without a lock file (their last listener exited), and their semaphore;
+//  * fastrtps_<id> segments whose "_el" lock file no live process holds (the check `fastdds shm
+//    clean` makes; locks younger than 2 s are left alone so that a starting process is never
+//    raced), with their lock;
+//  * fastrtps_port<N> ports that no listener holds the lock of, or that have no lock at all (their
+//    last listener exited), with their lock: each while holding the port's own named mutex
+//    (sem.fastrtps_port<N>_mutex), which Fast DDS holds whenever it opens or resets a port, so
+//    no process opens the port between the check and the removal. The semaphore stays;
 //  * fast_datasharing_<guid>_<entity> pools whose writer's process (the pid in the GUID prefix)
 //    no longer exists.
 // Never throws; files it cannot inspect are left alone.
