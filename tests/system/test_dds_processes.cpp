@@ -216,3 +216,32 @@ TEST_F(DdsProcesses, LatencyProbeReturnsEveryFrameIntact) {
   EXPECT_NE(json.str().find("\"mismatched\": 0,"), std::string::npos) << json.str();
   EXPECT_EQ(status, 0) << json.str();
 }
+
+// A peer that exited leaves its port behind, still mapped by us who sent to it. The cleaning must
+// leave that port alone: the next participant with the exited one's id listens on it, and a port
+// removed in between would cut us off from it (shm.h).
+TEST_F(DdsProcesses, CleaningAfterAPeerExitedLeavesItsSuccessorReachable) {
+  dds::Participant participant(participant_options());
+  dds::Writer<msg::Observation> ping(participant, on(dds::kLatencyPingTopic));
+  auto stop_marker = [&]() -> const msg::Observation& {
+    msg::Observation& frame = ping.sample();
+    fill(frame, 0);
+    frame.step(0xffffffffu);  // the echo exits on it
+    return frame;
+  };
+  {
+    Process first(tool_, echo_args());
+    ASSERT_TRUE(ping.wait_for_matched(1, 15s));
+    ASSERT_TRUE(ping.write(stop_marker()));
+    ASSERT_EQ(first.wait(10s), 0);
+  }
+  const auto left = std::chrono::steady_clock::now();
+  while (ping.matched() > 0 && std::chrono::steady_clock::now() - left < 10s) std::this_thread::sleep_for(20ms);
+  ASSERT_EQ(ping.matched(), 0u);
+  std::this_thread::sleep_for(2500ms);  // past the cleaner's 2 s grace for fresh files
+  dds::clean_shared_memory();
+  Process second(tool_, echo_args());  // takes the first one's participant id, and so its ports
+  EXPECT_TRUE(ping.wait_for_matched(1, 15s)) << "the successor of an exited peer never heard us";
+  ASSERT_TRUE(ping.write(stop_marker()));
+  EXPECT_EQ(second.wait(10s), 0);
+}

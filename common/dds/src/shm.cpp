@@ -2,9 +2,6 @@
 #include "ttvla/dds/shm.h"
 
 #include <fcntl.h>
-#include <semaphore.h>
-#include <sys/mman.h>
-#include <sys/stat.h>
 #include <sys/file.h>
 #include <unistd.h>
 
@@ -27,19 +24,8 @@ bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-// "fastrtps_port7411" (the port itself, not its lock or semaphore).
-bool is_port_name(const std::string& name) {
-  const std::string prefix = "fastrtps_port";
-  return starts_with(name, prefix) && name.size() > prefix.size() &&
-         name.find_first_not_of("0123456789", prefix.size()) == std::string::npos;
-}
-
-// The port a file belongs to: the port itself or its lock ("fastrtps_port7411_el"); else "".
-std::string port_of(const std::string& name) {
-  if (is_port_name(name)) return name;
-  if (ends_with(name, "_el") && is_port_name(name.substr(0, name.size() - 3))) return name.substr(0, name.size() - 3);
-  return {};
-}
+// A port or its lock: "fastrtps_port7411", "fastrtps_port7411_el".
+bool is_port_file(const std::string& name) { return starts_with(name, "fastrtps_port"); }
 
 // True when some process holds a lock on `path` (flock locks of other open files conflict even
 // inside this process, so our own live participants count as holders too).
@@ -90,60 +76,6 @@ void remove_file(const fs::path& path, ShmCleanResult& result) {
   if (fs::remove(path, ec)) result.removed_files.push_back(path.string());
 }
 
-// Fast DDS opens, creates and resets a port only while it holds the port's named mutex, a POSIX
-// named semaphore (<dir>/sem.fastrtps_port<N>_mutex, a sem_t in a file). Holding it makes our
-// "nobody listens here" and the removal one step for every Fast DDS process: without it, a
-// listener could open the port between the two and be left on a removed segment, deaf to every
-// peer that opens the port afresh.
-class PortMutex {
- public:
-  explicit PortMutex(const fs::path& path) {
-    fd_ = ::open(path.c_str(), O_RDWR | O_CLOEXEC);
-    struct stat st {};
-    if (fd_ < 0 || ::fstat(fd_, &st) != 0 || st.st_size < static_cast<off_t>(sizeof(sem_t))) return;
-    void* map = ::mmap(nullptr, sizeof(sem_t), PROT_READ | PROT_WRITE, MAP_SHARED, fd_, 0);
-    if (map == MAP_FAILED) return;
-    sem_ = static_cast<sem_t*>(map);
-    held_ = ::sem_trywait(sem_) == 0;
-  }
-  ~PortMutex() {
-    if (held_) ::sem_post(sem_);
-    if (sem_) ::munmap(sem_, sizeof(sem_t));
-    if (fd_ >= 0) ::close(fd_);
-  }
-  PortMutex(const PortMutex&) = delete;
-  PortMutex& operator=(const PortMutex&) = delete;
-  bool held() const { return held_; }
-
- private:
-  int fd_ = -1;
-  sem_t* sem_ = nullptr;
-  bool held_ = false;
-};
-
-// fastrtps_port<N>: removed with its lock when no listener holds the lock (or there is no lock,
-// the state Fast DDS leaves when the last listener exits), all under the port's mutex. The
-// semaphore itself stays: another process may be waiting on it (32 bytes).
-void clean_port(const fs::path& dir, const std::string& port, ShmCleanResult& result) {
-  const fs::path lock = dir / (port + "_el");
-  std::error_code ec;
-  const PortMutex mutex(dir / ("sem." + port + "_mutex"));
-  if (!mutex.held()) {  // being opened now, or made by a process that is not Fast DDS 2.x
-    ++result.in_use;
-    return;
-  }
-  if (fs::exists(lock, ec)) {
-    if (is_young(lock) || is_locked(lock)) {
-      ++result.in_use;
-      return;
-    }
-  } else if (is_young(dir / port)) {
-    return;
-  }
-  remove_file(dir / port, result);
-  remove_file(lock, result);
-}
-
 }  // namespace
 
 ShmCleanResult clean_shared_memory(const std::string& directory) {
@@ -156,11 +88,10 @@ ShmCleanResult clean_shared_memory(const std::string& directory) {
 
   std::set<unsigned> live;
   bool live_known = false;
-  std::set<std::string> ports;  // looked at already (a port and its lock both lead to it)
   const fs::path dir(directory);
   for (const std::string& name : names) {
-    if (const std::string port = port_of(name); !port.empty()) {
-      if (ports.insert(port).second) clean_port(dir, port, result);
+    if (is_port_file(name)) {
+      continue;  // Fast DDS's to reset (see shm.h)
     } else if (starts_with(name, "fastrtps_") && ends_with(name, "_el")) {
       // A transport segment (fastrtps_<16 hex>) and its lock, held by its owner from creation to
       // exit. Segment names are random, so nobody opens a dead owner's segment again.

@@ -3,16 +3,14 @@
 #include <gtest/gtest.h>
 
 #include <fcntl.h>
-#include <semaphore.h>
-#include <sys/mman.h>
 #include <sys/file.h>
 #include <unistd.h>
 
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <set>
-#include <vector>
 
 #include "ttvla/dds/shm.h"
 
@@ -35,21 +33,6 @@ class ShmClean : public ::testing::Test {
     const fs::path path = dir_ / name;
     std::ofstream(path) << "x";
     if (old) fs::last_write_time(path, fs::file_time_type::clock::now() - std::chrono::hours(1));
-    return path;
-  }
-
-  // A port's named mutex as Fast DDS leaves it: an unlocked process-shared semaphore in a file.
-  fs::path make_port_mutex(const std::string& port) {
-    const fs::path path = dir_ / ("sem." + port + "_mutex");
-    const int fd = ::open(path.c_str(), O_RDWR | O_CREAT, 0644);
-    EXPECT_GE(fd, 0);
-    EXPECT_EQ(::ftruncate(fd, sizeof(sem_t)), 0);
-    void* map = ::mmap(nullptr, sizeof(sem_t), PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0);
-    EXPECT_NE(map, MAP_FAILED);
-    EXPECT_EQ(::sem_init(static_cast<sem_t*>(map), 1, 1), 0);
-    ::munmap(map, sizeof(sem_t));
-    ::close(fd);
-    fs::last_write_time(path, fs::file_time_type::clock::now() - std::chrono::hours(1));
     return path;
   }
 
@@ -77,51 +60,24 @@ class ShmClean : public ::testing::Test {
 
 }  // namespace
 
-TEST_F(ShmClean, RemovesUnlockedSegmentsAndPortsWithTheirLocksButKeepsThePortMutex) {
+TEST_F(ShmClean, RemovesUnlockedSegmentsWithTheirLocks) {
   make("fastrtps_0123456789abcdef");
   make("fastrtps_0123456789abcdef_el");
+  const auto result = clean_shared_memory(dir_.string());
+  EXPECT_EQ(result.removed_files.size(), 2u);
+  EXPECT_TRUE(fs::is_empty(dir_));
+}
+
+// Live peers keep the ports they sent to mapped, listener or not: removing one would cut them off
+// from the next participant with that id (shm.h). Ports of dead listeners and orphan ports stay.
+TEST_F(ShmClean, LeavesPortsToFastDds) {
   make("fastrtps_port7777");
-  make("fastrtps_port7777_el");
-  const fs::path mutex = make_port_mutex("fastrtps_port7777");
-  const auto result = clean_shared_memory(dir_.string());
-  EXPECT_EQ(result.removed_files.size(), 4u);
-  EXPECT_EQ(std::vector<fs::path>(fs::directory_iterator(dir_), {}), std::vector<fs::path>{mutex});
-}
-
-TEST_F(ShmClean, RemovesOrphanPortsLeftByAnExitedListener) {
-  make("fastrtps_port26660");
-  make_port_mutex("fastrtps_port26660");
-  make("fastrtps_port26661", false);  // just created: its lock may follow
-  make_port_mutex("fastrtps_port26661");
-  const auto result = clean_shared_memory(dir_.string());
-  EXPECT_EQ(result.removed_files, std::vector<std::string>{(dir_ / "fastrtps_port26660").string()});
-  EXPECT_TRUE(fs::exists(dir_ / "fastrtps_port26661"));
-}
-
-// A process opening the port holds its mutex: the port may be gaining a listener this moment, so
-// it stays, and so does a port without a usable mutex.
-TEST_F(ShmClean, KeepsPortsWhoseMutexIsHeldOrMissing) {
-  make("fastrtps_port7000");
-  make("fastrtps_port7000_el");
-  const fs::path mutex = make_port_mutex("fastrtps_port7000");
-  make("fastrtps_port7001");
-  make("sem.fastrtps_port7001_mutex");  // too short to be a semaphore
-  make("fastrtps_port7002");             // no mutex at all
-  const int fd = ::open(mutex.c_str(), O_RDWR);
-  ASSERT_GE(fd, 0);
-  auto* sem = static_cast<sem_t*>(::mmap(nullptr, sizeof(sem_t), PROT_READ | PROT_WRITE, MAP_SHARED, fd, 0));
-  ASSERT_NE(sem, MAP_FAILED);
-  ASSERT_EQ(::sem_wait(sem), 0);  // as Fast DDS does while it opens the port
-  const auto held = clean_shared_memory(dir_.string());
-  EXPECT_TRUE(held.removed_files.empty());
-  EXPECT_EQ(held.in_use, 3u);
-  ASSERT_EQ(::sem_post(sem), 0);
-  EXPECT_EQ(clean_shared_memory(dir_.string()).removed_files.size(), 2u);  // port 7000 and its lock
-  int value = -1;
-  EXPECT_EQ(::sem_getvalue(sem, &value), 0);
-  EXPECT_EQ(value, 1) << "the mutex is left as it was found";
-  ::munmap(sem, sizeof(sem_t));
-  ::close(fd);
+  make("fastrtps_port7777_el");  // its listener died
+  make("sem.fastrtps_port7777_mutex");
+  make("fastrtps_port26660");  // its listener exited
+  make("sem.fastrtps_port26660_mutex");
+  EXPECT_TRUE(clean_shared_memory(dir_.string()).removed_files.empty());
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir_), fs::directory_iterator()), 5);
 }
 
 TEST_F(ShmClean, KeepsSegmentsWhoseLockIsHeld) {

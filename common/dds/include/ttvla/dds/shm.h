@@ -1,5 +1,5 @@
 // Shared-memory hygiene for Fast DDS on one host. A process killed with SIGKILL leaves its SHM
-// transport segments/ports (/dev/shm/fastrtps_*) and data-sharing pools
+// transport segment (/dev/shm/fastrtps_<id>, 16 MiB with our profiles) and data-sharing pools
 // (/dev/shm/fast_datasharing_*) behind; `fastdds shm clean` handles only the former.
 //
 //   ttvla::dds::clean_shared_memory();   // at the start of a test or a service
@@ -20,12 +20,14 @@ struct ShmCleanResult {
 //  * fastrtps_<id> segments whose "_el" lock file no live process holds (the check `fastdds shm
 //    clean` makes; locks younger than 2 s are left alone so that a starting process is never
 //    raced), with their lock;
-//  * fastrtps_port<N> ports that no listener holds the lock of, or that have no lock at all (their
-//    last listener exited), with their lock: each while holding the port's own named mutex
-//    (sem.fastrtps_port<N>_mutex), which Fast DDS holds whenever it opens or resets a port, so
-//    no process opens the port between the check and the removal. The semaphore stays;
 //  * fast_datasharing_<guid>_<entity> pools whose writer's process (the pid in the GUID prefix)
 //    no longer exists.
+// Ports (fastrtps_port<N>, 62 KB each, one per domain and participant id) are never removed,
+// even when no listener holds them: a live participant keeps every port it has sent to mapped,
+// so a port removed after its listener exited leaves that participant writing into a file
+// nobody reads once a new participant takes the id (seen: a participant started after such a
+// removal discovered none of a live peer's endpoints; started without it, all of them). Fast DDS
+// resets a dead listener's port itself, safely, when the next listener opens it.
 // Never throws; files it cannot inspect are left alone.
 ShmCleanResult clean_shared_memory(const std::string& directory = "/dev/shm");
 
