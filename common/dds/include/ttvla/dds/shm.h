@@ -12,7 +12,7 @@
 namespace ttvla::dds {
 
 struct ShmCleanResult {
-  size_t in_use = 0;                       // segments/ports/pools that belong to live processes
+  size_t in_use = 0;                       // segments and pools that belong to live processes
   std::vector<std::string> removed_files;  // what was deleted (full paths)
 };
 
