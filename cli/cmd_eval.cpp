@@ -54,6 +54,7 @@ struct EvalOptions {
   std::string progress_weights = policy::default_model_path("progress.safetensors");
   int update_interval = 8;
   float lr = 1e-4f;
+  int epochs = 1;  // gradient steps per update
   std::string advantage = "progress";
   bool resume = false;
   int restarts = 3;  // per local service
@@ -96,7 +97,7 @@ std::vector<std::string> to_args(const EvalOptions& o) {
                                 "--temperature", exact(o.temperature), "--estimator", o.estimator,
                                 "--progress-weights", o.progress_weights,
                                 "--update-interval", std::to_string(o.update_interval), "--lr", exact(o.lr),
-                                "--advantage", o.advantage, "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
+                                "--epochs", std::to_string(o.epochs), "--advantage", o.advantage, "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
                                 "--services", o.services};
   if (o.greedy) a.push_back("--greedy");
   if (o.resume) a.push_back("--resume");
@@ -115,6 +116,7 @@ nlohmann::json report_header(const EvalOptions& o) {
     if (o.estimator == "learned") j["progress_weights"] = o.progress_weights;
     j["update_interval"] = o.update_interval;
     j["lr"] = o.lr;
+    j["epochs"] = o.epochs;
     j["advantage"] = o.advantage;
   }
   return j;
@@ -421,7 +423,7 @@ void run_eval(const EvalOptions& o) {
         arm_services.push_back(std::make_unique<ChildProcess>(
             bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
                                                              std::to_string(o.update_interval), "--lr", exact(o.lr),
-                                                             "--advantage", o.advantage},
+                                                             "--epochs", std::to_string(o.epochs), "--advantage", o.advantage},
             o.out + "/logs/ttvla-learner.log"));
     }
     // The graph is complete again (at the start, and after a service was restarted): the arm's
@@ -565,10 +567,12 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
       ->capture_default_str();
   cmd->add_option("--lr", o.lr, "--arms ttvla: the learner's AdamW learning rate")
       ->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--epochs", o.epochs, "--arms ttvla: the learner's gradient steps per update")
+      ->check(CLI::Range(1, 64))->capture_default_str();
   cmd->add_option("--advantage", o.advantage,
-                  "--arms ttvla: the learner's advantage, progress (r_t) or gae; ttrl: the TTRL baseline instead of "
-                  "TT-VLA (majority-vote pseudo-labels; use --update-interval 1)")
-      ->check(CLI::IsMember({"progress", "gae", "ttrl"}))->capture_default_str();
+                  "--arms ttvla: the learner's advantage, progress (r_t), centered (r_t minus the update's mean) or "
+                  "gae; ttrl: the TTRL baseline instead of TT-VLA (majority-vote pseudo-labels; use --update-interval 1)")
+      ->check(CLI::IsMember({"progress", "centered", "gae", "ttrl"}))->capture_default_str();
   cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();

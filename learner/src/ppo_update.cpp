@@ -27,6 +27,7 @@ Eigen::VectorXd batch_advantages(const std::vector<Transition>& batch, Advantage
   Eigen::VectorXd rewards(static_cast<Eigen::Index>(batch.size()));
   for (size_t i = 0; i < batch.size(); ++i) rewards[static_cast<Eigen::Index>(i)] = batch[i].reward;
   if (mode == AdvantageMode::progress) return rewards;
+  if (mode == AdvantageMode::centered) return (rewards.array() - rewards.mean()).matrix();
   return gae_advantages(rewards, gae);
 }
 

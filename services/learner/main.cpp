@@ -208,9 +208,10 @@ int main(int argc, char** argv) {
   app.add_option("--epochs", L.ppo.epochs, "gradient steps per update")->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--max-grad-norm", L.ppo.max_grad_norm, "global-norm gradient clip (<= 0: none)")->capture_default_str();
   app.add_option("--advantage", o.advantage,
-                  "progress (adv = r_t), gae, or ttrl (the TTRL baseline: majority-vote pseudo-labels, no progress)")
+                  "progress (adv = r_t), centered (r_t minus the update's mean), gae, or ttrl (the TTRL baseline: "
+                  "majority-vote pseudo-labels, no progress)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"progress", "gae", "ttrl"}));
+      ->check(CLI::IsMember({"progress", "centered", "gae", "ttrl"}));
   int ttrl_candidates = 8;
   app.add_option("--ttrl-candidates", ttrl_candidates, "--advantage ttrl: actions sampled per step for the vote")
       ->capture_default_str()
@@ -227,7 +228,9 @@ int main(int argc, char** argv) {
   try {
     L.buffer.batch_size = static_cast<size_t>(k);
     L.buffer.max_lag = std::max<uint32_t>(16, 2 * k);
-    L.ppo.advantage = o.advantage == "gae" ? learner::AdvantageMode::gae : learner::AdvantageMode::progress;
+    L.ppo.advantage = o.advantage == "gae"        ? learner::AdvantageMode::gae
+                      : o.advantage == "centered" ? learner::AdvantageMode::centered
+                                                  : learner::AdvantageMode::progress;
     if (o.advantage == "ttrl") L.ttrl_candidates = ttrl_candidates;
     L.lora.layers = policy::parse_layer_list(o.lora_layers);
     LearnerService(o, policy::CompactVla::load(o.weights)).run();

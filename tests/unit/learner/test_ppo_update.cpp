@@ -115,6 +115,15 @@ TEST(PpoUpdate, GaeAdvantagesAreValueFreeOverTheBatch) {
   EXPECT_DOUBLE_EQ(gae[2], 4.0);
 }
 
+TEST(PpoUpdate, CenteredAdvantagesSubtractTheBatchMeanReward) {
+  Categorical model(3);
+  const auto batch = batch_for(model, {0, 1, 2}, {1.0, 2.0, 6.0});
+  const Eigen::VectorXd centered = batch_advantages(batch, AdvantageMode::centered, GaeConfig{});
+  EXPECT_DOUBLE_EQ(centered[0], -2.0);
+  EXPECT_DOUBLE_EQ(centered[1], -1.0);
+  EXPECT_DOUBLE_EQ(centered[2], 3.0);
+}
+
 TEST(PpoUpdate, ANonFiniteBatchIsUndoneAndTheAdapterStaysFinite) {
   Categorical model(4);
   PpoUpdater updater(model, config());

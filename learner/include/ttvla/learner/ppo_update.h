@@ -31,7 +31,9 @@ class PpoModel {
   virtual std::vector<policy::ParamRef> trainable() = 0;
 };
 
-enum class AdvantageMode { progress, gae };
+// progress: adv_t = r_t (TT-VLA); centered: r_t minus the batch's mean reward (a per-update
+// baseline, still value-free: an ablation); gae: value-free truncated GAE over the batch.
+enum class AdvantageMode { progress, centered, gae };
 
 struct PpoUpdateConfig {
   double clip_eps = 0.2;
@@ -74,7 +76,7 @@ class PpoUpdater {
   int updates_ = 0;
 };
 
-// Advantages for a batch in step order: rewards (progress) or value-free truncated GAE over it.
+// Advantages for a batch in step order (see AdvantageMode).
 Eigen::VectorXd batch_advantages(const std::vector<Transition>& batch, AdvantageMode mode, const GaeConfig& gae);
 
 }  // namespace ttvla::learner
