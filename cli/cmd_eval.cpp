@@ -570,9 +570,10 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--epochs", o.epochs, "--arms ttvla: the learner's gradient steps per update")
       ->check(CLI::Range(1, 64))->capture_default_str();
   cmd->add_option("--advantage", o.advantage,
-                  "--arms ttvla: the learner's advantage, progress (r_t), centered (r_t minus the update's mean) or "
-                  "gae; ttrl: the TTRL baseline instead of TT-VLA (majority-vote pseudo-labels; use --update-interval 1)")
-      ->check(CLI::IsMember({"progress", "centered", "gae", "ttrl"}))->capture_default_str();
+                  "--arms ttvla: the learner's advantage, progress (r_t), centered (r_t minus the update's mean), "
+                  "gae, or random-sign (+-r_t, a control); ttrl: the TTRL baseline instead of TT-VLA (majority-vote "
+                  "pseudo-labels; use --update-interval 1)")
+      ->check(CLI::IsMember({"progress", "centered", "gae", "random-sign", "ttrl"}))->capture_default_str();
   cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();

@@ -6,6 +6,7 @@
 #include <limits>
 #include <stdexcept>
 
+#include "ttvla/common/rng.h"
 #include "ttvla/learner/ppo.h"
 
 namespace ttvla::learner {
@@ -28,6 +29,13 @@ Eigen::VectorXd batch_advantages(const std::vector<Transition>& batch, Advantage
   for (size_t i = 0; i < batch.size(); ++i) rewards[static_cast<Eigen::Index>(i)] = batch[i].reward;
   if (mode == AdvantageMode::progress) return rewards;
   if (mode == AdvantageMode::centered) return (rewards.array() - rewards.mean()).matrix();
+  if (mode == AdvantageMode::random_sign) {
+    for (size_t i = 0; i < batch.size(); ++i) {
+      Rng coin(batch[i].episode_id, 0x5eedc0de00000000ULL | batch[i].step);
+      if (coin.next_u32() & 1u) rewards[static_cast<Eigen::Index>(i)] = -rewards[static_cast<Eigen::Index>(i)];
+    }
+    return rewards;
+  }
   return gae_advantages(rewards, gae);
 }
 

@@ -60,9 +60,10 @@ class LearnerService {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     if (const std::string absent = missing(); !absent.empty() && !shutdown_requested())
       spdlog::warn("not matched after 60 s: {}; going on, episodes may lose their first steps", absent);
-    spdlog::info("ready on domain {}: base model {}, K {}, lr {}, eps {}, advantage {}, LoRA {} (r {}, alpha {})",
+    spdlog::info("ready on domain {}: base model {}, K {}, lr {}, epochs {}, eps {}, advantage {}, LoRA {} (r {}, alpha {})",
                  participant_.domain_id(), learner_.base_model_id(), options_.learner.buffer.batch_size,
-                 options_.learner.ppo.adam.lr, options_.learner.ppo.clip_eps, options_.advantage, options_.lora_layers,
+                 options_.learner.ppo.adam.lr, options_.learner.ppo.epochs, options_.learner.ppo.clip_eps,
+                 options_.advantage, options_.lora_layers,
                  options_.learner.lora.config.rank, options_.learner.lora.config.alpha);
     while (!shutdown_requested()) {
       bool busy = false;
@@ -208,10 +209,10 @@ int main(int argc, char** argv) {
   app.add_option("--epochs", L.ppo.epochs, "gradient steps per update")->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--max-grad-norm", L.ppo.max_grad_norm, "global-norm gradient clip (<= 0: none)")->capture_default_str();
   app.add_option("--advantage", o.advantage,
-                  "progress (adv = r_t), centered (r_t minus the update's mean), gae, or ttrl (the TTRL baseline: "
-                  "majority-vote pseudo-labels, no progress)")
+                  "progress (adv = r_t), centered (r_t minus the update's mean), gae, random-sign (+-r_t: a "
+                  "control), or ttrl (the TTRL baseline: majority-vote pseudo-labels, no progress)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"progress", "centered", "gae", "ttrl"}));
+      ->check(CLI::IsMember({"progress", "centered", "gae", "random-sign", "ttrl"}));
   int ttrl_candidates = 8;
   app.add_option("--ttrl-candidates", ttrl_candidates, "--advantage ttrl: actions sampled per step for the vote")
       ->capture_default_str()
@@ -230,6 +231,7 @@ int main(int argc, char** argv) {
     L.buffer.max_lag = std::max<uint32_t>(16, 2 * k);
     L.ppo.advantage = o.advantage == "gae"        ? learner::AdvantageMode::gae
                       : o.advantage == "centered" ? learner::AdvantageMode::centered
+                      : o.advantage == "random-sign" ? learner::AdvantageMode::random_sign
                                                   : learner::AdvantageMode::progress;
     if (o.advantage == "ttrl") L.ttrl_candidates = ttrl_candidates;
     L.lora.layers = policy::parse_layer_list(o.lora_layers);

@@ -32,8 +32,10 @@ class PpoModel {
 };
 
 // progress: adv_t = r_t (TT-VLA); centered: r_t minus the batch's mean reward (a per-update
-// baseline, still value-free: an ablation); gae: value-free truncated GAE over the batch.
-enum class AdvantageMode { progress, centered, gae };
+// baseline, still value-free: an ablation); gae: value-free truncated GAE over the batch;
+// random_sign: +-r_t, the sign drawn from (episode id, step) — steps as large as TT-VLA's in a
+// direction that carries no information (a control for what the updates' direction is worth).
+enum class AdvantageMode { progress, centered, gae, random_sign };
 
 struct PpoUpdateConfig {
   double clip_eps = 0.2;
