@@ -163,16 +163,33 @@ void finish_report(const EvalOptions& o, const sim::TaskSuite& suite, const std:
               o.out.c_str(), records.size());
 }
 
+// Observations of `warmup` that got a progress.
+long scored_observations(const EpisodeRecord& warmup) {
+  return std::count_if(warmup.progress.begin(), warmup.progress.end(), [](float p) { return p >= 0; });
+}
+
 // Why a TT-VLA warm-up episode of `horizon` steps shows the loop incomplete, or empty when it
 // does not: it finished, each of its observations got a progress, and an action carried an
 // adapter (`newest_adapter`, the newest version its actions carried).
 std::string warmup_shortfall(const EpisodeRecord& warmup, int horizon, uint32_t newest_adapter) {
-  const auto scored = std::count_if(warmup.progress.begin(), warmup.progress.end(), [](float p) { return p >= 0; });
+  const long scored = scored_observations(warmup);
   if (!warmup.finished) return "it did not finish (" + warmup.reason + ")";
   if (scored < horizon + 1)
     return "progress came for " + std::to_string(scored) + " of its " + std::to_string(horizon + 1) + " observations";
   if (newest_adapter < 1) return "no action carried an adapter (the learner's update did not reach the inference service)";
   return "";
+}
+
+// The service a warm-up that fell short points at once waiting no longer helps: the policy when
+// the sim gave up waiting for it (its whole join timeout), and from the second warm-up running
+// the reward service when observations went unscored, the learner when no adapter arrived.
+enum class WarmupSuspect { none, policy, reward, learner };
+WarmupSuspect warmup_suspect(const EpisodeRecord& warmup, int horizon, uint32_t newest_adapter, int attempt) {
+  if (!warmup.finished)
+    return warmup.reason.find("a policy did not join") != std::string::npos ? WarmupSuspect::policy : WarmupSuspect::none;
+  if (attempt < 2) return WarmupSuspect::none;
+  if (scored_observations(warmup) < horizon + 1) return WarmupSuspect::reward;
+  return newest_adapter < 1 ? WarmupSuspect::learner : WarmupSuspect::none;
 }
 
 // The run's first DDS domain: --domain, else $TTVLA_DOMAIN, else leased for as long as `lease`
@@ -436,6 +453,17 @@ void run_eval(const EvalOptions& o) {
     // the action due after the first update carried the adapter. Matching is per side and per
     // pair of participants, so a service that said it was ready may still miss a peer for a
     // while (seen with DDS Security on a loaded machine); a warm-up that falls short runs again.
+    // The process of a suspect, when this run started it.
+    auto local_service = [&](WarmupSuspect suspect) -> ChildProcess* {
+      if (external) return nullptr;
+      switch (suspect) {
+        case WarmupSuspect::policy: return services[1].get();
+        case WarmupSuspect::reward: return o.estimator == "external" ? nullptr : arm_services.front().get();
+        case WarmupSuspect::learner: return arm_services.back().get();
+        case WarmupSuspect::none: break;
+      }
+      return nullptr;
+    };
     auto ready_for_episodes = [&] {
       constexpr int kWarmups = 6;
       for (int attempt = 1;; ++attempt) {
@@ -452,7 +480,17 @@ void run_eval(const EvalOptions& o) {
         if (attempt == kWarmups)
           throw std::runtime_error("the TT-VLA loop on domain " + std::to_string(domain) + " is incomplete after " +
                                    std::to_string(kWarmups) + " warm-up episodes: in the last, " + shortfall);
-        std::fprintf(stderr, "\nwarm-up episode %d of %d: %s; running it again\n", attempt, kWarmups, shortfall.c_str());
+        // Waiting helps a match that came late. A service that missed a peer for a whole warm-up
+        // (the sim's join timeout), or in two warm-ups running, is replaced by a fresh
+        // participant: with DDS Security on a loaded machine, one pair's handshake was seen to
+        // fail for minutes. It talks UDP only, as a restarted dead service does.
+        std::string restarting;
+        if (ChildProcess* stuck = local_service(warmup_suspect(warmup, o.update_interval + 1, newest_adapter, attempt))) {
+          stuck->restart({"TTVLA_PARTICIPANT_PROFILE=" + std::string(dds::profile::kParticipantUdp)});
+          restarting = "restarting " + stuck->name() + " and ";
+        }
+        std::fprintf(stderr, "\nwarm-up episode %d of %d: %s; %srunning it again\n", attempt, kWarmups, shortfall.c_str(),
+                     restarting.c_str());
       }
     };
     ready_for_episodes();
