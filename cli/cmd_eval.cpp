@@ -443,16 +443,6 @@ void run_eval(const EvalOptions& o) {
                                                              "--epochs", std::to_string(o.epochs), "--advantage", o.advantage},
             o.out + "/logs/ttvla-learner.log"));
     }
-    // The graph is complete again (at the start, and after a service was restarted): the arm's
-    // services have joined and, for TT-VLA, a warm-up episode that is not recorded has run: a
-    // writer may match a reader a little after the reader matched it, and a sample written in
-    // between never arrives; the first recorded episode then lost its first progress and stalled
-    // on the adapter it never got.
-    //
-    // The warm-up also shows that the whole loop works: every observation got its progress, and
-    // the action due after the first update carried the adapter. Matching is per side and per
-    // pair of participants, so a service that said it was ready may still miss a peer for a
-    // while (seen with DDS Security on a loaded machine); a warm-up that falls short runs again.
     // The process of a suspect, when this run started it.
     auto local_service = [&](WarmupSuspect suspect) -> ChildProcess* {
       if (external) return nullptr;
@@ -464,6 +454,16 @@ void run_eval(const EvalOptions& o) {
       }
       return nullptr;
     };
+    // The graph is complete again (at the start, and after a service was restarted): the arm's
+    // services have joined and, for TT-VLA, a warm-up episode that is not recorded has run: a
+    // writer may match a reader a little after the reader matched it, and a sample written in
+    // between never arrives; the first recorded episode then lost its first progress and stalled
+    // on the adapter it never got.
+    //
+    // The warm-up also shows that the whole loop works: every observation got its progress, and
+    // the action due after the first update carried the adapter. Matching is per side and per
+    // pair of participants, so a service that said it was ready may still miss a peer for a
+    // while (seen with DDS Security on a loaded machine); a warm-up that falls short runs again.
     auto ready_for_episodes = [&] {
       constexpr int kWarmups = 6;
       for (int attempt = 1;; ++attempt) {
