@@ -55,6 +55,7 @@ struct EvalOptions {
   int update_interval = 8;
   float lr = 1e-4f;
   int epochs = 1;  // gradient steps per update
+  bool continual = false;  // the adapter is kept from one episode of a task to the next
   std::string advantage = "progress";
   bool resume = false;
   int restarts = 3;  // per local service
@@ -100,6 +101,7 @@ std::vector<std::string> to_args(const EvalOptions& o) {
                                 "--epochs", std::to_string(o.epochs), "--advantage", o.advantage, "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
                                 "--services", o.services};
   if (o.greedy) a.push_back("--greedy");
+  if (o.continual) a.push_back("--continual");
   if (o.resume) a.push_back("--resume");
   return a;
 }
@@ -117,6 +119,7 @@ nlohmann::json report_header(const EvalOptions& o) {
     j["update_interval"] = o.update_interval;
     j["lr"] = o.lr;
     j["epochs"] = o.epochs;
+    j["continual"] = o.continual;
     j["advantage"] = o.advantage;
   }
   return j;
@@ -362,7 +365,8 @@ void run_eval(const EvalOptions& o) {
   // and the newest adapter version its actions carried.
   std::string disruption;
   uint32_t newest_adapter = 0;
-  auto run_episode = [&](const std::string& task, const std::string& arm, uint64_t seed, int horizon) {
+  auto run_episode = [&](const std::string& task, const std::string& arm, uint64_t seed, int horizon,
+                         bool continual = false) {
     disruption.clear();
     newest_adapter = 0;
     EpisodeRecord rec{task, arm, o.policy, "", seed, next_id++};
@@ -373,7 +377,7 @@ void run_eval(const EvalOptions& o) {
     c.seed(rec.seed);
     c.mode(o.mode == "realtime" ? msg::REALTIME : msg::LOCKSTEP);
     c.horizon_steps(horizon);
-    c.continual(false);
+    c.continual(continual);
     c.kind(msg::START);
     const auto started = Clock::now();
     msg::Progress drained;
@@ -496,19 +500,21 @@ void run_eval(const EvalOptions& o) {
     ready_for_episodes();
     episodes_started = true;
     for (size_t task_index = 0; task_index < tasks.size(); ++task_index)
-      for (int trial = 0; trial < o.trials; ++trial) {
+      for (int trial = 0, run_of_task = 0; trial < o.trials; ++trial) {
         const std::string& task = tasks[task_index];
         if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
         // --workers: this worker's share; every arm of a (task, trial) runs in the same worker.
         if (shard_of(task_index, static_cast<uint64_t>(trial), o.trials, o.shard_count) != o.shard_index) continue;
         const uint64_t seed = o.seed + static_cast<uint64_t>(trial);
         if (on_record.count({task, arm, seed})) continue;
-        EpisodeRecord rec = run_episode(task, arm, seed, o.horizon_steps);
+        // --continual: every episode of the task after the first this run starts keeps the adapter.
+        const bool continual = o.continual && arm == "ttvla" && run_of_task++ > 0;
+        EpisodeRecord rec = run_episode(task, arm, seed, o.horizon_steps, continual);
         for (int retry = 1; !disruption.empty() && retry <= o.retries; ++retry) {
           std::fprintf(stderr, "\nepisode %s seed %llu: %s; running it again (retry %d of %d)\n", task.c_str(),
                        static_cast<unsigned long long>(seed), disruption.c_str(), retry, o.retries);
           ready_for_episodes();
-          rec = run_episode(task, arm, seed, o.horizon_steps);
+          rec = run_episode(task, arm, seed, o.horizon_steps, continual);
         }
         if (!disruption.empty()) rec.finished = false;  // kept, with its reason, as not finished
         successes += rec.success;
@@ -599,6 +605,9 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--weights", o.weights, "--policy vla: base weights")->capture_default_str();
   cmd->add_option("--temperature", o.temperature, "--policy vla: sampling temperature")->capture_default_str();
   cmd->add_flag("--greedy", o.greedy, "--policy vla: argmax actions instead of sampling");
+  cmd->add_flag("--continual", o.continual,
+                "--arms ttvla: keep the adapter (and the learner's optimiser) from one episode of a task to the next, "
+                "in the order of the seeds; each task, and each worker's share of it, starts from the shipped policy");
   cmd->add_option("--estimator", o.estimator, "--arms ttvla: progress estimator of the reward service (learned: pixels and instruction; oracle: sim state); external: start none and wait for your own (docs/PROGRESS.md)")
       ->check(CLI::IsMember({"learned", "oracle", "external"}))->capture_default_str();
   cmd->add_option("--progress-weights", o.progress_weights, "--estimator learned: the estimator's weights")

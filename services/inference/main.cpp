@@ -135,6 +135,7 @@ class InferenceService {
     commands_by_episode_.erase(commands_by_episode_.begin(), commands_by_episode_.upper_bound(episode_id));
     actor_.start_episode(seed_, continual_);
     if (!continual_) adapter_version_ = 0;
+    first_version_ = adapter_version_;
     spdlog::info("episode {}: seed {}, {}{}", episode_id, seed_, lockstep_ ? "lockstep" : "realtime",
                  continual_ ? ", continual" : "");
   }
@@ -187,11 +188,12 @@ class InferenceService {
     learners_ = learners;
   }
 
-  // Lockstep with a learner present: wait (bounded) until the adapter due at `step` is applied.
+  // Lockstep with a learner present: wait (bounded) until the adapter due at `step` is applied:
+  // floor(step / K) updates after the one the episode started with (0 unless continual).
   void wait_for_due_adapter(uint32_t step) {
     note_learners();
     if (!lockstep_ || learners_ == 0 || learner_changed_this_episode_ || options_.update_interval <= 0) return;
-    const uint32_t due = step / static_cast<uint32_t>(options_.update_interval);
+    const uint32_t due = first_version_ + step / static_cast<uint32_t>(options_.update_interval);
     if (adapter_version_ >= due) return;
     const auto deadline = Clock::now() + std::chrono::milliseconds(options_.adapter_wait_ms);
     while (adapter_version_ < due && !shutdown_requested() && Clock::now() < deadline) {
@@ -266,6 +268,7 @@ class InferenceService {
   size_t learners_ = 0;  // matched writers of ttvla/lora_delta, as last seen
   bool learner_changed_this_episode_ = false;
   bool lockstep_ = true, continual_ = false;
+  uint32_t first_version_ = 0;  // the adapter version the episode started with
   uint32_t horizon_ = 0;  // of the current episode; 0 when its command was not seen
   uint32_t adapter_version_ = 0;
   uint64_t actions_written_ = 0, adapters_applied_ = 0, adapter_timeouts_ = 0;

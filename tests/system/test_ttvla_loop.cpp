@@ -46,12 +46,14 @@ class TtvlaLoop : public ::testing::Test {
 
   EpisodeTrace run_episode(ttvla::dds::Writer<msg::EpisodeCommand>& commands, ttvla::dds::Reader<msg::Action>& actions,
                            ttvla::dds::Reader<msg::EpisodeStatus>& statuses, uint64_t id, uint64_t seed,
-                           uint32_t horizon, bool warm_up = false) {
+                           uint32_t horizon, bool warm_up = false, bool continual = false) {
     EpisodeTrace trace;
     trace.tokens.resize(horizon);
     trace.adapter_version.assign(horizon, ~0u);
     trace.logp.resize(horizon);
-    EXPECT_TRUE(commands.write(ttvla::testing::start_command(id, "training", seed, horizon)));
+    msg::EpisodeCommand command = ttvla::testing::start_command(id, "training", seed, horizon);
+    command.continual(continual);
+    EXPECT_TRUE(commands.write(command));
     const auto deadline = std::chrono::steady_clock::now() + 120s;
     msg::Action a;
     msg::EpisodeStatus s;
@@ -116,6 +118,36 @@ TEST_F(TtvlaLoop, LockstepUsesTheDueAdapterAndRepeatsBitForBit) {
   const EpisodeTrace third = run_episode(commands, actions, statuses, 13, 8, horizon);
   EXPECT_NE(third.tokens, first.tokens);
   EXPECT_FALSE(learner.log().find("updates (undone 0)") == std::string::npos) << learner.log();
+}
+
+// Continual mode: the next episode starts with the adapter the last one ended with (version 2
+// after 17 steps at K = 8), and lockstep waits, as ever, for the update due every K steps.
+TEST_F(TtvlaLoop, AContinualEpisodeKeepsTheAdapterAndStillWaitsForEachUpdate) {
+  using ttvla::testing::Service;
+  Service sim("ttvla-sim", {}, (dir_ / "sim.log").string());
+  Service inference("ttvla-inference", {"--weights", weights_, "--lora-rank", "4"}, (dir_ / "inference.log").string());
+  Service reward("ttvla-reward", {"--estimator", "oracle"}, (dir_ / "reward.log").string());
+  Service learner("ttvla-learner", {"--weights", weights_, "--lora-rank", "4", "--lr", "0.01"},
+                  (dir_ / "learner.log").string());
+  ttvla::dds::Participant participant({.name = "test-eval"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::Action> actions(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ASSERT_TRUE(commands.wait_for_matched(3, 30s));
+  ASSERT_TRUE(learner.wait_for_log("ready on domain", 60s));
+  const uint32_t horizon = 17, k = 8;
+  run_episode(commands, actions, statuses, 40, 1, k + 1, /*warm_up=*/true);  // see above
+  const EpisodeTrace first = run_episode(commands, actions, statuses, 41, 7, horizon);
+  const EpisodeTrace next = run_episode(commands, actions, statuses, 42, 8, horizon, false, /*continual=*/true);
+  ASSERT_TRUE(first.finished && next.finished);
+  for (uint32_t t = 0; t < horizon; ++t) {
+    EXPECT_EQ(first.adapter_version[t], t / k) << "step " << t;
+    EXPECT_EQ(next.adapter_version[t], 2 + t / k) << "step " << t << " of the continual episode";
+  }
+  // A plain episode after it starts from the shipped policy again.
+  const EpisodeTrace fresh = run_episode(commands, actions, statuses, 43, 7, horizon);
+  EXPECT_EQ(fresh.adapter_version[0], 0u);
+  EXPECT_EQ(fresh.tokens, first.tokens) << "the reset episode differs from the first of the same seed";
 }
 
 // Swapping the progress estimator: a separate process that publishes ttvla/progress (here the
