@@ -20,6 +20,7 @@
 
 #include "commands.h"
 #include "ttvla/common/shutdown.h"
+#include "ttvla/dds/domain_lease.h"
 #include "ttvla/dds/participant.h"
 #include "ttvla/dds/raw.h"
 #include "ttvla/record/record.h"
@@ -83,8 +84,11 @@ struct RecordOptions {
 
 void run_record(const RecordOptions& o) {
   install_shutdown_handlers();
-  // The child (an eval run, say) must use the recorder's domain: pin one and pass it on.
-  const uint32_t domain = dds::domain_id_from_env(0);
+  // The child (an eval run, say) must use the recorder's domain: pin one and pass it on. A run of
+  // its own gets a leased domain (as `ttvla eval` does) unless TTVLA_DOMAIN names one; recording
+  // the live graph, the domain is TTVLA_DOMAIN's, else 0.
+  dds::DomainLease lease;
+  const uint32_t domain = o.command.empty() ? dds::domain_id_from_env(0) : dds::domain_from_env_or_lease(lease);
   setenv("TTVLA_DOMAIN", std::to_string(domain).c_str(), 1);
   record::RecorderOptions options;
   options.topics = split_list(o.topics);
