@@ -183,14 +183,12 @@ std::string warmup_shortfall(const EpisodeRecord& warmup, int horizon, uint32_t 
   return "";
 }
 
-// The service a warm-up that fell short points at once waiting no longer helps: the policy when
-// the sim gave up waiting for it (its whole join timeout), and from the second warm-up running
-// the reward service when observations went unscored, the learner when no adapter arrived.
+// The service a warm-up that fell short points at: the policy when the sim gave up waiting for
+// it, the reward service when observations went unscored, the learner when no adapter arrived.
 enum class WarmupSuspect { none, policy, reward, learner };
-WarmupSuspect warmup_suspect(const EpisodeRecord& warmup, int horizon, uint32_t newest_adapter, int attempt) {
+WarmupSuspect warmup_suspect(const EpisodeRecord& warmup, int horizon, uint32_t newest_adapter) {
   if (!warmup.finished)
     return warmup.reason.find("a policy did not join") != std::string::npos ? WarmupSuspect::policy : WarmupSuspect::none;
-  if (attempt < 2) return WarmupSuspect::none;
   if (scored_observations(warmup) < horizon + 1) return WarmupSuspect::reward;
   return newest_adapter < 1 ? WarmupSuspect::learner : WarmupSuspect::none;
 }
@@ -484,12 +482,18 @@ void run_eval(const EvalOptions& o) {
         if (attempt == kWarmups)
           throw std::runtime_error("the TT-VLA loop on domain " + std::to_string(domain) + " is incomplete after " +
                                    std::to_string(kWarmups) + " warm-up episodes: in the last, " + shortfall);
-        // Waiting helps a match that came late. A service that missed a peer for a whole warm-up
-        // (the sim's join timeout), or in two warm-ups running, is replaced by a fresh
-        // participant: with DDS Security on a loaded machine, one pair's handshake was seen to
-        // fail for minutes. It talks UDP only, as a restarted dead service does.
+        // Waiting helps a match that came late. A suspect that has had a long time to match (the
+        // sim waited its whole join timeout for a policy; the reward service or learner has run
+        // for kSuspectGrace) is replaced by a fresh participant: with DDS Security on a loaded
+        // machine, one pair's handshake was seen to fail for minutes. A service restarted a
+        // moment ago is given time instead: a participant that talks UDP only, as a restarted one
+        // does, can take seconds to match. The replacement talks UDP only too.
+        constexpr auto kSuspectGrace = std::chrono::seconds(30);
+        const WarmupSuspect suspect = warmup_suspect(warmup, o.update_interval + 1, newest_adapter);
+        ChildProcess* stuck = local_service(suspect);
+        if (stuck && suspect != WarmupSuspect::policy && stuck->uptime() < kSuspectGrace) stuck = nullptr;
         std::string restarting;
-        if (ChildProcess* stuck = local_service(warmup_suspect(warmup, o.update_interval + 1, newest_adapter, attempt))) {
+        if (stuck) {
           stuck->restart({"TTVLA_PARTICIPANT_PROFILE=" + std::string(dds::profile::kParticipantUdp)});
           restarting = "restarting " + stuck->name() + " and ";
         }

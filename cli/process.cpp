@@ -29,6 +29,7 @@ ChildProcess::ChildProcess(const std::string& program, const std::vector<std::st
 void ChildProcess::spawn(const std::vector<std::string>& extra_env) {
   std::error_code ec;
   log_start_ = std::filesystem::exists(log_path_, ec) ? std::filesystem::file_size(log_path_, ec) : 0;
+  started_ = std::chrono::steady_clock::now();
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log_path_.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);

@@ -35,6 +35,8 @@ class ChildProcess {
   // process writes.
   void restart(const std::vector<std::string>& extra_env = {});
   int restarts() const { return restarts_; }
+  // Time since the process (or its latest restart) was started.
+  std::chrono::steady_clock::duration uptime() const { return std::chrono::steady_clock::now() - started_; }
 
  private:
   void spawn(const std::vector<std::string>& extra_env = {});
@@ -47,6 +49,7 @@ class ChildProcess {
   std::string program_;
   std::vector<std::string> args_;
   int restarts_ = 0;
+  std::chrono::steady_clock::time_point started_{};
 };
 
 // Folder of the ttvla executables: $TTVLA_BIN_DIR, else the folder of the running `ttvla`.
