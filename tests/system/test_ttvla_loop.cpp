@@ -23,6 +23,24 @@ struct EpisodeTrace {
   bool finished = false;
 };
 
+// The four services, oracle estimator, with a participant of the test's own in the eval's place.
+struct OracleLoop {
+  OracleLoop(const std::filesystem::path& dir, const std::string& weights)
+      : sim("ttvla-sim", {}, (dir / "sim.log").string()),
+        inference("ttvla-inference", {"--weights", weights, "--lora-rank", "4"}, (dir / "inference.log").string()),
+        reward("ttvla-reward", {"--estimator", "oracle"}, (dir / "reward.log").string()),
+        learner("ttvla-learner", {"--weights", weights, "--lora-rank", "4", "--lr", "0.01"},
+                (dir / "learner.log").string()) {}
+  // Sim, inference and learner read the commands; the learner is ready.
+  bool joined() { return commands.wait_for_matched(3, 30s) && learner.wait_for_log("ready on domain", 60s); }
+
+  ttvla::testing::Service sim, inference, reward, learner;
+  ttvla::dds::Participant participant{{.name = "test-eval"}};
+  ttvla::dds::Writer<msg::EpisodeCommand> commands{participant};
+  ttvla::dds::Reader<msg::Action> actions{participant};
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses{participant};
+};
+
 class TtvlaLoop : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -88,18 +106,9 @@ class TtvlaLoop : public ::testing::Test {
 }  // namespace
 
 TEST_F(TtvlaLoop, LockstepUsesTheDueAdapterAndRepeatsBitForBit) {
-  using ttvla::testing::Service;
-  Service sim("ttvla-sim", {}, (dir_ / "sim.log").string());
-  Service inference("ttvla-inference", {"--weights", weights_, "--lora-rank", "4"}, (dir_ / "inference.log").string());
-  Service reward("ttvla-reward", {"--estimator", "oracle"}, (dir_ / "reward.log").string());
-  Service learner("ttvla-learner", {"--weights", weights_, "--lora-rank", "4", "--lr", "0.01"},
-                  (dir_ / "learner.log").string());
-  ttvla::dds::Participant participant({.name = "test-eval"});
-  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
-  ttvla::dds::Reader<msg::Action> actions(participant);
-  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
-  ASSERT_TRUE(commands.wait_for_matched(3, 30s));  // sim, inference, learner
-  ASSERT_TRUE(learner.wait_for_log("ready on domain", 60s)) << learner.log();
+  OracleLoop loop(dir_, weights_);
+  ASSERT_TRUE(loop.joined());
+  auto [commands, actions, statuses] = std::tie(loop.commands, loop.actions, loop.statuses);
 
   const uint32_t horizon = 26, k = 8;
   // A warm-up episode, as `ttvla eval` runs one: writers that matched a reader a moment after the
@@ -109,7 +118,7 @@ TEST_F(TtvlaLoop, LockstepUsesTheDueAdapterAndRepeatsBitForBit) {
   const EpisodeTrace second = run_episode(commands, actions, statuses, 12, 7, horizon);
   ASSERT_TRUE(first.finished && second.finished);
   for (uint32_t t = 0; t < horizon; ++t) {
-    EXPECT_EQ(first.adapter_version[t], t / k) << "step " << t << "\n" << inference.log();
+    EXPECT_EQ(first.adapter_version[t], t / k) << "step " << t;
     EXPECT_EQ(second.adapter_version[t], t / k) << "step " << t;
   }
   EXPECT_EQ(first.tokens, second.tokens) << "one seed, two episodes: the actions differ";
@@ -117,24 +126,15 @@ TEST_F(TtvlaLoop, LockstepUsesTheDueAdapterAndRepeatsBitForBit) {
   // The seed is what makes them equal: another seed samples other actions.
   const EpisodeTrace third = run_episode(commands, actions, statuses, 13, 8, horizon);
   EXPECT_NE(third.tokens, first.tokens);
-  EXPECT_FALSE(learner.log().find("updates (undone 0)") == std::string::npos) << learner.log();
+  EXPECT_FALSE(loop.learner.log().find("updates (undone 0)") == std::string::npos);
 }
 
 // Continual mode: the next episode starts with the adapter the last one ended with (version 2
 // after 17 steps at K = 8), and lockstep waits, as ever, for the update due every K steps.
 TEST_F(TtvlaLoop, AContinualEpisodeKeepsTheAdapterAndStillWaitsForEachUpdate) {
-  using ttvla::testing::Service;
-  Service sim("ttvla-sim", {}, (dir_ / "sim.log").string());
-  Service inference("ttvla-inference", {"--weights", weights_, "--lora-rank", "4"}, (dir_ / "inference.log").string());
-  Service reward("ttvla-reward", {"--estimator", "oracle"}, (dir_ / "reward.log").string());
-  Service learner("ttvla-learner", {"--weights", weights_, "--lora-rank", "4", "--lr", "0.01"},
-                  (dir_ / "learner.log").string());
-  ttvla::dds::Participant participant({.name = "test-eval"});
-  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
-  ttvla::dds::Reader<msg::Action> actions(participant);
-  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
-  ASSERT_TRUE(commands.wait_for_matched(3, 30s));
-  ASSERT_TRUE(learner.wait_for_log("ready on domain", 60s));
+  OracleLoop loop(dir_, weights_);
+  ASSERT_TRUE(loop.joined());
+  auto [commands, actions, statuses] = std::tie(loop.commands, loop.actions, loop.statuses);
   const uint32_t horizon = 17, k = 8;
   run_episode(commands, actions, statuses, 40, 1, k + 1, /*warm_up=*/true);  // see above
   const EpisodeTrace first = run_episode(commands, actions, statuses, 41, 7, horizon);
