@@ -25,6 +25,7 @@
 #include "ttvla/dds/domain_lease.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/shm.h"
+#include "ttvla/learner/test_time_learner.h"
 #include "ttvla/policy/actor.h"
 
 namespace ttvla::cli {
@@ -98,7 +99,8 @@ std::vector<std::string> to_args(const EvalOptions& o) {
                                 "--temperature", exact(o.temperature), "--estimator", o.estimator,
                                 "--progress-weights", o.progress_weights,
                                 "--update-interval", std::to_string(o.update_interval), "--lr", exact(o.lr),
-                                "--epochs", std::to_string(o.epochs), "--advantage", o.advantage, "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
+                                "--epochs", std::to_string(o.epochs), "--advantage", o.advantage,
+                                "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
                                 "--services", o.services};
   if (o.greedy) a.push_back("--greedy");
   if (o.continual) a.push_back("--continual");
@@ -166,31 +168,27 @@ void finish_report(const EvalOptions& o, const sim::TaskSuite& suite, const std:
               o.out.c_str(), records.size());
 }
 
-// Observations of `warmup` that got a progress.
-long scored_observations(const EpisodeRecord& warmup) {
-  return std::count_if(warmup.progress.begin(), warmup.progress.end(), [](float p) { return p >= 0; });
-}
-
-// Why a TT-VLA warm-up episode of `horizon` steps shows the loop incomplete, or empty when it
-// does not: it finished, each of its observations got a progress, and an action carried an
-// adapter (`newest_adapter`, the newest version its actions carried).
-std::string warmup_shortfall(const EpisodeRecord& warmup, int horizon, uint32_t newest_adapter) {
-  const long scored = scored_observations(warmup);
-  if (!warmup.finished) return "it did not finish (" + warmup.reason + ")";
-  if (scored < horizon + 1)
-    return "progress came for " + std::to_string(scored) + " of its " + std::to_string(horizon + 1) + " observations";
-  if (newest_adapter < 1) return "no action carried an adapter (the learner's update did not reach the inference service)";
-  return "";
-}
-
-// The service a warm-up that fell short points at: the policy when the sim gave up waiting for
-// it, the reward service when observations went unscored, the learner when no adapter arrived.
+// Why a TT-VLA warm-up episode shows the loop incomplete, and the service that points at: the
+// policy when the sim gave up waiting for it, the reward service when observations went
+// unscored, the learner when no action carried an adapter (`newest_adapter`, the newest version
+// its actions carried). `why` is empty when the loop is complete.
 enum class WarmupSuspect { none, policy, reward, learner };
-WarmupSuspect warmup_suspect(const EpisodeRecord& warmup, int horizon, uint32_t newest_adapter) {
+struct WarmupShortfall {
+  std::string why;
+  WarmupSuspect suspect = WarmupSuspect::none;
+};
+WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, uint32_t newest_adapter) {
   if (!warmup.finished)
-    return warmup.reason.find("a policy did not join") != std::string::npos ? WarmupSuspect::policy : WarmupSuspect::none;
-  if (scored_observations(warmup) < horizon + 1) return WarmupSuspect::reward;
-  return newest_adapter < 1 ? WarmupSuspect::learner : WarmupSuspect::none;
+    return {"it did not finish (" + warmup.reason + ")",
+            warmup.reason.find("a policy did not join") != std::string::npos ? WarmupSuspect::policy : WarmupSuspect::none};
+  const auto scored = std::count_if(warmup.progress.begin(), warmup.progress.end(), [](float p) { return p >= 0; });
+  if (scored < horizon + 1)
+    return {"progress came for " + std::to_string(scored) + " of its " + std::to_string(horizon + 1) + " observations",
+            WarmupSuspect::reward};
+  if (newest_adapter < 1)
+    return {"no action carried an adapter (the learner's update did not reach the inference service)",
+            WarmupSuspect::learner};
+  return {};
 }
 
 // The run's first DDS domain: --domain, else $TTVLA_DOMAIN, else leased for as long as `lease`
@@ -474,14 +472,14 @@ void run_eval(const EvalOptions& o) {
         if (arm != "ttvla") return;
         wait_for_arm_services(arm_services);
         const EpisodeRecord warmup = run_episode(tasks.front(), arm, o.seed, o.update_interval + 1);
-        const std::string shortfall = warmup_shortfall(warmup, o.update_interval + 1, newest_adapter);
-        if (shortfall.empty()) {
+        const WarmupShortfall shortfall = warmup_shortfall(warmup, o.update_interval + 1, newest_adapter);
+        if (shortfall.why.empty()) {
           std::fprintf(stderr, "\nwarm-up episode %d of %d: the whole loop answered; the episodes start\n", attempt, kWarmups);
           return;
         }
         if (attempt == kWarmups)
           throw std::runtime_error("the TT-VLA loop on domain " + std::to_string(domain) + " is incomplete after " +
-                                   std::to_string(kWarmups) + " warm-up episodes: in the last, " + shortfall);
+                                   std::to_string(kWarmups) + " warm-up episodes: in the last, " + shortfall.why);
         // Waiting helps a match that came late. A suspect that has had a long time to match (the
         // sim waited its whole join timeout for a policy; the reward service or learner has run
         // for kSuspectGrace) is replaced by a fresh participant: with DDS Security on a loaded
@@ -489,16 +487,15 @@ void run_eval(const EvalOptions& o) {
         // moment ago is given time instead: a participant that talks UDP only, as a restarted one
         // does, can take seconds to match. The replacement talks UDP only too.
         constexpr auto kSuspectGrace = std::chrono::seconds(30);
-        const WarmupSuspect suspect = warmup_suspect(warmup, o.update_interval + 1, newest_adapter);
-        ChildProcess* stuck = local_service(suspect);
-        if (stuck && suspect != WarmupSuspect::policy && stuck->uptime() < kSuspectGrace) stuck = nullptr;
+        ChildProcess* stuck = local_service(shortfall.suspect);
+        if (stuck && shortfall.suspect != WarmupSuspect::policy && stuck->uptime() < kSuspectGrace) stuck = nullptr;
         std::string restarting;
         if (stuck) {
           stuck->restart({"TTVLA_PARTICIPANT_PROFILE=" + std::string(dds::profile::kParticipantUdp)});
           restarting = "restarting " + stuck->name() + " and ";
         }
-        std::fprintf(stderr, "\nwarm-up episode %d of %d: %s; %srunning it again\n", attempt, kWarmups, shortfall.c_str(),
-                     restarting.c_str());
+        std::fprintf(stderr, "\nwarm-up episode %d of %d: %s; %srunning it again\n", attempt, kWarmups,
+                     shortfall.why.c_str(), restarting.c_str());
       }
     };
     ready_for_episodes();
@@ -624,7 +621,7 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
                   "--arms ttvla: the learner's advantage, progress (r_t), centered (r_t minus the update's mean), "
                   "gae, or random-sign (+-r_t, a control); ttrl: the TTRL baseline instead of TT-VLA (majority-vote "
                   "pseudo-labels; use --update-interval 1)")
-      ->check(CLI::IsMember({"progress", "centered", "gae", "random-sign", "ttrl"}))->capture_default_str();
+      ->check(CLI::IsMember(learner::advantage_option_names()))->capture_default_str();
   cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();

@@ -24,6 +24,24 @@ bool all_finite(const std::vector<policy::ParamRef>& params, bool grads) {
 
 }  // namespace
 
+const std::vector<std::pair<std::string, AdvantageMode>>& advantage_modes() {
+  static const std::vector<std::pair<std::string, AdvantageMode>> modes = {
+      {"progress", AdvantageMode::progress},
+      {"centered", AdvantageMode::centered},
+      {"gae", AdvantageMode::gae},
+      {"random-sign", AdvantageMode::random_sign}};
+  return modes;
+}
+
+AdvantageMode advantage_mode_from_name(const std::string& name) {
+  std::string names;
+  for (const auto& [n, mode] : advantage_modes()) {
+    if (n == name) return mode;
+    names += (names.empty() ? "" : ", ") + n;
+  }
+  throw std::invalid_argument("advantage '" + name + "': not one of " + names);
+}
+
 Eigen::VectorXd batch_advantages(const std::vector<Transition>& batch, AdvantageMode mode, const GaeConfig& gae) {
   Eigen::VectorXd rewards(static_cast<Eigen::Index>(batch.size()));
   for (size_t i = 0; i < batch.size(); ++i) rewards[static_cast<Eigen::Index>(i)] = batch[i].reward;

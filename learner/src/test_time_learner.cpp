@@ -31,6 +31,13 @@ TestTimeLearner::TestTimeLearner(policy::CompactVla base, const TestTimeLearnerC
   initial_adapter_ = model_.export_adapter(base_model_id_);
 }
 
+std::vector<std::string> advantage_option_names() {
+  std::vector<std::string> names;
+  for (const auto& [name, mode] : advantage_modes()) names.push_back(name);
+  names.push_back("ttrl");
+  return names;
+}
+
 void TestTimeLearner::begin_episode(uint64_t episode_id, uint32_t horizon, bool continual) {
   buffer_.begin_episode(episode_id, horizon);
   ppo_model_.clear();

@@ -212,7 +212,7 @@ int main(int argc, char** argv) {
                   "progress (adv = r_t), centered (r_t minus the update's mean), gae, random-sign (+-r_t: a "
                   "control), or ttrl (the TTRL baseline: majority-vote pseudo-labels, no progress)")
       ->capture_default_str()
-      ->check(CLI::IsMember({"progress", "centered", "gae", "random-sign", "ttrl"}));
+      ->check(CLI::IsMember(learner::advantage_option_names()));
   int ttrl_candidates = 8;
   app.add_option("--ttrl-candidates", ttrl_candidates, "--advantage ttrl: actions sampled per step for the vote")
       ->capture_default_str()
@@ -229,11 +229,11 @@ int main(int argc, char** argv) {
   try {
     L.buffer.batch_size = static_cast<size_t>(k);
     L.buffer.max_lag = std::max<uint32_t>(16, 2 * k);
-    L.ppo.advantage = o.advantage == "gae"        ? learner::AdvantageMode::gae
-                      : o.advantage == "centered" ? learner::AdvantageMode::centered
-                      : o.advantage == "random-sign" ? learner::AdvantageMode::random_sign
-                                                  : learner::AdvantageMode::progress;
-    if (o.advantage == "ttrl") L.ttrl_candidates = ttrl_candidates;
+    // TTRL keeps the plain reward advantage: its pseudo-labels are the reward.
+    if (o.advantage == "ttrl")
+      L.ttrl_candidates = ttrl_candidates;
+    else
+      L.ppo.advantage = learner::advantage_mode_from_name(o.advantage);
     L.lora.layers = policy::parse_layer_list(o.lora_layers);
     LearnerService(o, policy::CompactVla::load(o.weights)).run();
   } catch (const std::exception& e) {

@@ -144,6 +144,16 @@ TEST(PpoUpdate, RandomSignAdvantagesKeepTheMagnitudesAndRepeat) {
   EXPECT_LT(negative, 48);
 }
 
+TEST(PpoUpdate, AdvantageNamesMapToTheirModesAndAnUnknownNameListsTheChoices) {
+  for (const auto& [name, mode] : advantage_modes()) EXPECT_EQ(advantage_mode_from_name(name), mode) << name;
+  try {
+    advantage_mode_from_name("value");
+    FAIL() << "no error for an unknown advantage";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("progress, centered, gae, random-sign"), std::string::npos) << e.what();
+  }
+}
+
 TEST(PpoUpdate, ANonFiniteBatchIsUndoneAndTheAdapterStaysFinite) {
   Categorical model(4);
   PpoUpdater updater(model, config());

@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "ttvla/learner/gae.h"
@@ -77,6 +78,12 @@ class PpoUpdater {
   std::vector<std::vector<float>> snapshot_;
   int updates_ = 0;
 };
+
+// The advantages by the names the learner service and `ttvla eval` take (--advantage):
+// "progress", "centered", "gae", "random-sign", in that order.
+const std::vector<std::pair<std::string, AdvantageMode>>& advantage_modes();
+// The mode called `name`; std::invalid_argument naming the choices for any other.
+AdvantageMode advantage_mode_from_name(const std::string& name);
 
 // Advantages for a batch in step order (see AdvantageMode).
 Eigen::VectorXd batch_advantages(const std::vector<Transition>& batch, AdvantageMode mode, const GaeConfig& gae);

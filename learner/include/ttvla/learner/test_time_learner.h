@@ -34,6 +34,10 @@ struct TestTimeLearnerConfig {
   int ttrl_candidates = 0;
 };
 
+// What `--advantage` takes, in the learner service and `ttvla eval`: the names of
+// advantage_modes(), and "ttrl" (the TTRL baseline above, on the plain reward advantage).
+std::vector<std::string> advantage_option_names();
+
 // TTRL's pseudo-labelled batch for `batch` (see TestTimeLearnerConfig::ttrl_candidates), given
 // the policy's per-group log-probabilities at its observations (batch x 7*256). Tokens are drawn
 // from `rng`; ties of the vote go to the lower token. logp_old is each candidate's
