@@ -170,14 +170,18 @@ void finish_report(const EvalOptions& o, const sim::TaskSuite& suite, const std:
 
 // Why a TT-VLA warm-up episode shows the loop incomplete, and the service that points at: the
 // policy when the sim gave up waiting for it, the reward service when observations went
-// unscored, the learner when no action carried an adapter (`newest_adapter`, the newest version
-// its actions carried). `why` is empty when the loop is complete.
+// unscored, the learner when no action carried an adapter. `why` is empty when the loop is complete.
 enum class WarmupSuspect { none, policy, reward, learner };
 struct WarmupShortfall {
   std::string why;
   WarmupSuspect suspect = WarmupSuspect::none;
 };
-WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, uint32_t newest_adapter) {
+// What this run's own reader saw of an episode's actions.
+struct ActionsSeen {
+  uint32_t count = 0;
+  uint32_t newest_adapter = 0;  // the newest adapter version they carried
+};
+WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, const ActionsSeen& actions) {
   if (!warmup.finished)
     return {"it did not finish (" + warmup.reason + ")",
             warmup.reason.find("a policy did not join") != std::string::npos ? WarmupSuspect::policy : WarmupSuspect::none};
@@ -185,7 +189,10 @@ WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, uint3
   if (scored < horizon + 1)
     return {"progress came for " + std::to_string(scored) + " of its " + std::to_string(horizon + 1) + " observations",
             WarmupSuspect::reward};
-  if (newest_adapter < 1)
+  // Actions reach this run over a pair of its own: none at all says that pair has not matched
+  // yet, not that the learner's update went astray.
+  if (actions.count == 0) return {"this run heard none of its actions yet", WarmupSuspect::none};
+  if (actions.newest_adapter < 1)
     return {"no action carried an adapter (the learner's update did not reach the inference service)",
             WarmupSuspect::learner};
   return {};
@@ -287,13 +294,15 @@ void run_eval(const EvalOptions& o) {
     // External services: the learner's readiness is not visible from here; the warm-up episode
     // below absorbs a learner that is still matching.
     auto ready = [&] { return external || group.back()->log_contains("ready on domain"); };
-    while (!(commands.matched() >= 3 && progress.matched() >= 1 && ready())) {
+    // This run's reader of actions too: the warm-up checks the adapter versions they carry.
+    while (!(commands.matched() >= 3 && progress.matched() >= 1 && actions.matched() >= 1 && ready())) {
       restart_dead_services();
       if (shutdown_requested()) throw std::runtime_error("interrupted while waiting for the learner and the reward service");
       if (Clock::now() > deadline)
         throw std::runtime_error("the learner and a progress publisher did not join domain " + std::to_string(domain) +
                                  " within " + std::to_string(wait_s) + " s" +
-                                 (progress.matched() ? "" : " (no publisher of ttvla/progress)"));
+                                 (progress.matched() ? "" : " (no publisher of ttvla/progress)") +
+                                 (actions.matched() ? "" : " (no publisher of ttvla/action)"));
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
   };
@@ -358,13 +367,14 @@ void run_eval(const EvalOptions& o) {
   for (const auto& r : records) successes += r.success;
   // Runs one episode through DDS and returns its record.
   // Set by run_episode: why its episode does not count (a service died during it), else empty;
-  // and the newest adapter version its actions carried.
+  // and what this run saw of its actions.
   std::string disruption;
-  uint32_t newest_adapter = 0;
+  ActionsSeen actions_seen;
   auto run_episode = [&](const std::string& task, const std::string& arm, uint64_t seed, int horizon,
                          bool continual = false) {
     disruption.clear();
-    newest_adapter = 0;
+    actions_seen = {};
+    int64_t last_action_step = -1;
     EpisodeRecord rec{task, arm, o.policy, "", seed, next_id++};
     msg::EpisodeCommand c = dds::make_sample<msg::EpisodeCommand>();
     c.episode_id(rec.episode_id);
@@ -385,6 +395,14 @@ void run_eval(const EvalOptions& o) {
       if (rec.progress.size() <= p.step()) rec.progress.resize(p.step() + 1, -1.0f);
       rec.progress[p.step()] = p.progress();
     };
+    auto take_actions = [&] {
+      while (actions.try_take(action)) {
+        if (action.episode_id() != rec.episode_id) continue;
+        ++actions_seen.count;
+        actions_seen.newest_adapter = std::max(actions_seen.newest_adapter, action.adapter_version());
+        last_action_step = std::max<int64_t>(last_action_step, action.step());
+      }
+    };
     if (!commands.write(c)) throw std::runtime_error("could not publish the episode command");
     msg::EpisodeStatus s;
     bool done = false;
@@ -403,8 +421,7 @@ void run_eval(const EvalOptions& o) {
         break;
       }
       while (progress.try_take(drained)) keep_progress(drained);
-      while (actions.try_take(action))
-        if (action.episode_id() == rec.episode_id) newest_adapter = std::max(newest_adapter, action.adapter_version());
+      take_actions();
       if (!statuses.take(s, std::chrono::milliseconds(20))) continue;
       if (s.episode_id() != rec.episode_id) continue;
       if (s.state() == msg::FINISHED || s.state() == msg::FAILED) {
@@ -418,13 +435,17 @@ void run_eval(const EvalOptions& o) {
       }
     }
     rec.wall_s = std::chrono::duration<double>(Clock::now() - started).count();
-    // The final status can overtake the last progress (of the final observation): wait for
-    // it, bounded, when a reward service is scoring this episode.
-    const auto progress_deadline = Clock::now() + std::chrono::seconds(2);
-    while (!rec.progress.empty() && static_cast<int>(rec.progress.size()) <= horizon &&
-           Clock::now() < progress_deadline) {
-      if (progress.take(drained, std::chrono::milliseconds(20))) keep_progress(drained);
+    // The final status can overtake the last progress (of the final observation) and the last
+    // action, which come from other writers: wait for them, bounded, when a reward service is
+    // scoring this episode and when this run hears its actions at all.
+    const auto late_deadline = Clock::now() + std::chrono::seconds(2);
+    auto progress_due = [&] { return !rec.progress.empty() && static_cast<int>(rec.progress.size()) <= horizon; };
+    auto action_due = [&] { return done && actions_seen.count > 0 && last_action_step + 1 < static_cast<int64_t>(s.step()); };
+    while ((progress_due() || action_due()) && Clock::now() < late_deadline) {
+      if (progress.take(drained, std::chrono::milliseconds(5))) keep_progress(drained);
+      take_actions();
     }
+    take_actions();
     return rec;
   };
   for (const auto& arm : arms) {
@@ -472,7 +493,7 @@ void run_eval(const EvalOptions& o) {
         if (arm != "ttvla") return;
         wait_for_arm_services(arm_services);
         const EpisodeRecord warmup = run_episode(tasks.front(), arm, o.seed, o.update_interval + 1);
-        const WarmupShortfall shortfall = warmup_shortfall(warmup, o.update_interval + 1, newest_adapter);
+        const WarmupShortfall shortfall = warmup_shortfall(warmup, o.update_interval + 1, actions_seen);
         if (shortfall.why.empty()) {
           std::fprintf(stderr, "\nwarm-up episode %d of %d: the whole loop answered; the episodes start\n", attempt, kWarmups);
           return;
@@ -496,6 +517,9 @@ void run_eval(const EvalOptions& o) {
         }
         std::fprintf(stderr, "\nwarm-up episode %d of %d: %s; %srunning it again\n", attempt, kWarmups,
                      shortfall.why.c_str(), restarting.c_str());
+        // A warm-up takes a fraction of a second: without a pause, six of them would give a late
+        // match no time at all.
+        std::this_thread::sleep_for(std::chrono::seconds(attempt));
       }
     };
     ready_for_episodes();
