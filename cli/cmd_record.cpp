@@ -65,7 +65,11 @@ int run_child(const std::vector<std::string>& argv, const std::atomic<bool>& sto
 }
 
 void print_counts(const record::Recorder& recorder) {
-  std::fprintf(stderr, "record: %s, %.1f MiB\n", recorder.path().c_str(), recorder.bytes_written() / 1048576.0);
+  const record::WriterStats writer = recorder.writer_stats();
+  std::fprintf(stderr, "record: %s, %.1f MiB; the writer took %.1f MiB in %.2f CPU-s (%.2f ms per MiB), its queue at most %.1f MiB\n",
+               recorder.path().c_str(), recorder.bytes_written() / 1048576.0, writer.input_bytes / 1048576.0, writer.cpu_s,
+               writer.input_bytes ? 1e3 * writer.cpu_s / (writer.input_bytes / 1048576.0) : 0.0,
+               writer.queue_peak_bytes / 1048576.0);
   for (const auto& [topic, c] : recorder.counts())
     std::fprintf(stderr, "  %-28s %8llu written  %llu dropped  %llu lost\n", topic.c_str(),
                  static_cast<unsigned long long>(c.written), static_cast<unsigned long long>(c.dropped),

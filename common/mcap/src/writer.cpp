@@ -42,6 +42,7 @@ struct Writer::State {
   // Compressing as messages arrive, while their bytes are still in cache, costs one pass over
   // them; the chunk is never held uncompressed.
   uint64_t chunk_bytes = 0;
+  uint64_t chunked_bytes = 0;  // over all chunks
   uint32_t chunk_crc = 0;
   std::vector<uint8_t> chunk;
   std::vector<uint8_t> compressed;  // grows to the largest chunk's compressed size, never shrinks
@@ -127,6 +128,7 @@ struct Writer::State {
     if (n == 0) return;
     chunk_crc = crc32_update(chunk_crc, data, n);
     chunk_bytes += n;
+    chunked_bytes += n;
     if (options.compress)
       compress(data, n, false);
     else
@@ -399,5 +401,6 @@ void Writer::close() {
 const Statistics& Writer::statistics() const { return state_->stats; }
 
 uint64_t Writer::bytes_written() const { return state_->offset; }
+uint64_t Writer::chunked_bytes() const { return state_->chunked_bytes; }
 
 }  // namespace ttvla::mcap

@@ -10,6 +10,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <ctime>
 
 #include <spdlog/spdlog.h>
 
@@ -23,6 +24,12 @@
 namespace ttvla::record {
 
 namespace {
+
+int64_t thread_cpu_ns() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return int64_t{t.tv_sec} * 1'000'000'000 + t.tv_nsec;
+}
 
 int64_t realtime_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
@@ -61,6 +68,9 @@ struct Recorder::Impl {
   std::vector<TopicCounts> counts;  // per spec
   std::atomic<uint64_t> images_written{0};  // counted by the writer thread, read by counts()
   std::atomic<uint64_t> bytes_written{0};  // the writer's count, published by the writer thread
+  std::atomic<int64_t> writer_cpu_ns{0};   // published by the writer thread
+  std::atomic<uint64_t> writer_input_bytes{0};
+  size_t queue_peak_bytes = 0;             // under `mutex`
 
   std::vector<std::unique_ptr<dds::RawReader>> readers;
   std::thread thread;
@@ -89,6 +99,7 @@ struct Recorder::Impl {
     }
     item.bytes.assign(sample.bytes, sample.bytes + sample.size);
     queued_bytes += sample.size;
+    queue_peak_bytes = std::max(queue_peak_bytes, queued_bytes);
     queue.push_back(std::move(item));
     wake.notify_one();
   }
@@ -125,6 +136,8 @@ struct Recorder::Impl {
         write_item(item);
         if (options.idle_while_ahead) set_writer_idle(false);
         bytes_written = writer.bytes_written();
+        writer_cpu_ns = thread_cpu_ns();
+        writer_input_bytes = writer.chunked_bytes();
         lock.lock();
         ++counts[item.topic_index].written;
         if (spare_buffers.size() < kSpareBuffers) spare_buffers.push_back(std::move(item.bytes));
@@ -230,6 +243,13 @@ std::map<std::string, TopicCounts> Recorder::counts() const {
 }
 
 uint64_t Recorder::bytes_written() const { return impl_->bytes_written.load(); }
+
+WriterStats Recorder::writer_stats() const {
+  WriterStats stats{impl_->writer_cpu_ns.load() * 1e-9, impl_->writer_input_bytes.load(), 0};
+  std::lock_guard<std::mutex> lock(impl_->mutex);
+  stats.queue_peak_bytes = impl_->queue_peak_bytes;
+  return stats;
+}
 
 const std::string& Recorder::path() const { return impl_->path; }
 

@@ -180,6 +180,9 @@ TEST_P(McapRoundTrip, MessagesAcrossManyChunksReadBackIdenticalWithMatchingStati
     w.close();
     written_stats = w.statistics();
     EXPECT_EQ(w.bytes_written(), std::filesystem::file_size(path));
+    uint64_t chunked = 0;
+    for (const ChunkIndex& c : Reader(path).chunk_indexes()) chunked += c.uncompressed_size;
+    EXPECT_EQ(w.chunked_bytes(), chunked);
   }
 
   Reader r(path);

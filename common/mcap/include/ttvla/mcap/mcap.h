@@ -169,6 +169,7 @@ class Writer {
 
   const Statistics& statistics() const;
   uint64_t bytes_written() const;  // bytes handed to the OS so far (the open chunk not included)
+  uint64_t chunked_bytes() const;  // uncompressed record bytes put into chunks so far (the open one included)
 
  private:
   struct State;

@@ -122,6 +122,13 @@ struct RecorderOptions {
   size_t catch_up_bytes = size_t{64} << 20;
 };
 
+// The writer thread's own account, for telling whether it keeps up and what it costs.
+struct WriterStats {
+  double cpu_s = 0;               // CPU time of the writer thread so far (compression, CRCs, disk)
+  uint64_t input_bytes = 0;       // uncompressed bytes it put into chunks (camera views included)
+  size_t queue_peak_bytes = 0;    // the most the queue held
+};
+
 struct TopicCounts {
   uint64_t received = 0;  // samples DDS delivered to the recorder
   uint64_t written = 0;   // messages written to the file
@@ -145,6 +152,7 @@ class Recorder {
   bool wait_for_writers(size_t count, std::chrono::milliseconds timeout) const;
   std::map<std::string, TopicCounts> counts() const;
   uint64_t bytes_written() const;
+  WriterStats writer_stats() const;
   const std::string& path() const;
 
  private:
