@@ -51,6 +51,7 @@ struct BenchOptions {
   std::string json_path;
   int episodes = 3;
   int iterations = 200;
+  int rounds = 10;
   std::string weights = policy::default_model_path();
   std::string progress_weights = policy::default_model_path("progress.safetensors");
   bool secure = false;
@@ -197,13 +198,16 @@ void add_bench_command(CLI::App& app) {
       ->capture_default_str();
   cmd->add_flag("--secure", opts->secure, "loop: also run the distributed loop with DDS Security");
   cmd->add_option("--iterations", opts->iterations, "policy: timed iterations per figure")->capture_default_str();
+  cmd->add_option("--rounds", opts->rounds, "record: rounds of the loop without and with the recorder")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 100));
   cmd->callback([opts] {
     if (opts->what == "policy")
       run_bench_policy(opts->json_path, opts->iterations);
     else if (opts->what == "loop")
       run_bench_loop(opts->files, opts->json_path, opts->episodes, opts->weights, opts->progress_weights, opts->secure);
     else if (opts->what == "record")
-      run_bench_record(opts->files, opts->json_path, opts->episodes, opts->weights);
+      run_bench_record(opts->files, opts->json_path, opts->episodes, opts->rounds, opts->weights);
     else
       run_bench_sim(*opts);
   });

@@ -150,7 +150,8 @@ double loop_steps_per_s(const CellFiles& files, const std::string& weights, int 
 
 }  // namespace
 
-void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights) {
+void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, int rounds,
+                      const std::string& weights) {
   const std::string dir = (std::filesystem::temp_directory_path() / ("ttvla-bench-record-" + std::to_string(getpid()))).string();
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
@@ -167,8 +168,8 @@ void run_bench_record(const CellFiles& files, const std::string& json_path, int 
   j["replay_fps"] = measure_replay_fps(dir + "/frames.mcap", frames.size());
 
   // The loop without and with the recorder in rounds of A B then B A, so that drift in the
-  // machine's load falls on both; the ratio is the median of the rounds' ratios.
-  const int rounds = 6;
+  // machine's load falls on both; the ratio is the median of the rounds' ratios (one round's
+  // ratio spreads by about a tenth on a shared machine).
   std::vector<double> bare, recording, ratios;
   double recorded_fps = 0;
   for (int round = 0; round < rounds; ++round) {

@@ -38,7 +38,8 @@ void add_train_progress_command(CLI::App& train, const std::string& command_line
 void run_bench_policy(const std::string& json_path, int iterations);
 void run_bench_loop(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights,
                     const std::string& progress_weights, bool secure);
-void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, const std::string& weights);
+void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, int rounds,
+                      const std::string& weights);
 
 // The q-quantile (0..1) of `v` with linear interpolation; 0 for an empty vector.
 double percentile(std::vector<double> v, double q);

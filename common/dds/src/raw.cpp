@@ -143,7 +143,7 @@ struct RawReader::Impl : public fdds::DataReaderListener {
       if (!info.valid_data) continue;
       ++received;
       RawSample sample{scratch.data(), scratch.size(), to_ns(info.source_timestamp), to_ns(info.reception_timestamp),
-                       info.sample_identity.sequence_number().to64long()};
+                       info.sample_identity.sequence_number().to64long(), &scratch};
       try {
         callback(sample);
       } catch (const std::exception& e) {

@@ -1,6 +1,6 @@
-// Recorder: raw DDS readers hand each sample's bytes to a queue (a copy into a reused buffer,
-// nothing else, so the DDS threads that also feed the services are never held up by compression
-// or disk); one writer thread turns the queue into MCAP messages.
+// Recorder: raw DDS readers hand each sample's bytes to a queue (their buffer, swapped for a
+// reused one, nothing else, so the DDS threads that also feed the services are never held up
+// by compression or disk); one writer thread turns the queue into MCAP messages.
 #include "ttvla/record/record.h"
 
 #include <sched.h>
@@ -14,6 +14,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -93,11 +94,23 @@ struct Recorder::Impl {
                      specs[topic_index].topic);
       return;
     }
-    if (!spare_buffers.empty()) {
-      item.bytes = std::move(spare_buffers.back());
-      spare_buffers.pop_back();
+    // The smallest spare that holds this sample (the reader gets it for its next one, likely as
+    // large), else the largest: camera frames keep frame-sized buffers, small topics small ones.
+    auto better = [&](const std::vector<uint8_t>& a, const std::vector<uint8_t>& b) {
+      const bool a_fits = a.capacity() >= sample.size, b_fits = b.capacity() >= sample.size;
+      if (a_fits != b_fits) return a_fits;
+      return a_fits ? a.capacity() < b.capacity() : a.capacity() > b.capacity();
+    };
+    const auto spare = std::min_element(spare_buffers.begin(), spare_buffers.end(), better);
+    if (spare != spare_buffers.end()) {
+      item.bytes = std::move(*spare);
+      spare_buffers.erase(spare);
     }
-    item.bytes.assign(sample.bytes, sample.bytes + sample.size);
+    if (sample.buffer) {
+      item.bytes.swap(*sample.buffer);  // the reader fills the spare next time: no copy of the frame
+    } else {
+      item.bytes.assign(sample.bytes, sample.bytes + sample.size);
+    }
     queued_bytes += sample.size;
     queue_peak_bytes = std::max(queue_peak_bytes, queued_bytes);
     queue.push_back(std::move(item));

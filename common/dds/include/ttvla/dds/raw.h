@@ -43,6 +43,10 @@ struct RawSample {
   int64_t source_timestamp_ns = 0;     // the writer's clock (CLOCK_REALTIME) at write
   int64_t reception_timestamp_ns = 0;  // this reader's clock at reception
   uint64_t writer_sequence = 0;        // the sample's sequence number in its writer
+  // The reader's buffer that holds `bytes` (exactly `size` of them): a callback that keeps the
+  // sample may swap it for a vector of its own instead of copying (a camera frame is ~1 MB).
+  // The reader reuses whatever vector it finds there; `bytes` is invalid after a swap.
+  std::vector<uint8_t>* buffer = nullptr;
 };
 
 class RawReader {
