@@ -102,21 +102,16 @@ void run_record(const RecordOptions& o) {
   // Recording yields to the control loop: the participant and the recorder are made on a thread
   // of lower priority, so every thread they start (DDS receive and event threads, the writer)
   // inherits it; this thread, and the child it starts, keep the caller's. Low (nice 10) still
-  // reads promptly, and compresses SCHED_IDLE while its queue is short (RecorderOptions); idle
-  // (SCHED_IDLE throughout) runs only on CPU time nothing else wants, and can miss a writer's
-  // last samples when it exits before they were read.
+  // reads promptly, and compresses SCHED_IDLE while its queue is short (RecorderOptions). The
+  // DDS threads are never SCHED_IDLE: with them so, a lockstep loop stalled for good (the
+  // inference service stopped answering mid-episode, once in eight runs; docs/RESULTS.md).
   std::unique_ptr<dds::Participant> participant_holder;
   std::unique_ptr<record::Recorder> recorder_holder;
   std::exception_ptr failure;
   std::thread([&] {
     try {
       int lowered = 0;
-      if (o.priority == "idle") {
-        const sched_param param{};
-        lowered = sched_setscheduler(0, SCHED_IDLE, &param);  // Linux: this thread only
-      } else if (o.priority == "low") {
-        lowered = setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 10);
-      }
+      if (o.priority == "low") lowered = setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 10);
       if (lowered != 0) std::fprintf(stderr, "record: cannot lower the recorder's priority: %s\n", std::strerror(errno));
       participant_holder = std::make_unique<dds::Participant>(dds::ParticipantOptions{.name = "ttvla-record"});
       recorder_holder = std::make_unique<record::Recorder>(*participant_holder, o.out, options);
@@ -311,10 +306,9 @@ void add_record_commands(CLI::App& app) {
   record->add_option("--zstd-level", record_options.zstd_level,
                      "chunk compression level (negative: zstd's fast levels, less CPU, larger files; 0: zstd's default, 3)")->capture_default_str()->check(CLI::Range(-22, 19));
   record->add_option("--priority", record_options.priority,
-                     "the recorder's CPU priority: low (nice 10, compression only on idle CPU while it keeps up), idle "
-                     "(all of it only on CPU time nothing else wants; can miss "
-                     "the last samples of a writer that exits at once), normal; the command keeps yours")
-      ->capture_default_str()->check(CLI::IsMember({"idle", "low", "normal"}));
+                     "the recorder's CPU priority: low (nice 10, compression only on idle CPU while it keeps up) or "
+                     "normal; the command keeps yours")
+      ->capture_default_str()->check(CLI::IsMember({"low", "normal"}));
   record->add_option("command", record_options.command, "command to record (after --), e.g. -- ttvla eval ...");
   record->callback([] { run_record(record_options); });
 

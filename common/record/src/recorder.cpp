@@ -179,9 +179,33 @@ struct Recorder::Impl {
   }
 };
 
+namespace {
+
+// Whether a thread of this process that went SCHED_IDLE may come back to SCHED_OTHER at `nice`
+// (root, CAP_SYS_NICE, or an RLIMIT_NICE of at least 20 - nice), tried on a thread of its own:
+// a thread that cannot come back stays SCHED_IDLE for good.
+bool may_leave_sched_idle(int nice) {
+  bool may = false;
+  std::thread([&] {
+    const sched_param param{};
+    may = setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), nice) == 0 &&
+          sched_setscheduler(0, SCHED_IDLE, &param) == 0 && sched_setscheduler(0, SCHED_OTHER, &param) == 0;
+  }).join();
+  return may;
+}
+
+}  // namespace
+
 Recorder::Recorder(dds::Participant& participant, const std::string& path, RecorderOptions options)
     : impl_(std::make_unique<Impl>(path, std::move(options))) {
   Impl& s = *impl_;
+  if (s.options.idle_while_ahead && !may_leave_sched_idle(std::max(s.options.writer_nice, getpriority(PRIO_PROCESS, 0)))) {
+    // Without a way back, a writer that fell behind could never catch up: it stays at its nice value.
+    s.options.idle_while_ahead = false;
+    spdlog::warn("record: this process may not leave SCHED_IDLE (no CAP_SYS_NICE, RLIMIT_NICE under {}): the writer "
+                 "compresses at nice {} instead of on idle CPU only",
+                 20 - s.options.writer_nice, s.options.writer_nice);
+  }
   s.specs = select_topics(s.options.topics);
   s.counts.resize(s.specs.size());
   std::map<std::string, uint16_t> schema_ids;
