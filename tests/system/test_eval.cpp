@@ -229,6 +229,9 @@ TEST(Eval, AWarmUpThatFallsShortOfTheWholeLoopRunsAgain) {
   ASSERT_EQ(rc, 0) << log;
   EXPECT_NE(log.find("warm-up episode 1 of 6: progress came for 0 of its 10 observations; running it again"),
             std::string::npos) << log;
+  // The next one has the whole loop: its last action (step K, after the update) carries the
+  // adapter, and the eval reads it even though the final status follows it closely.
+  EXPECT_NE(log.find("warm-up episode 2 of 6: the whole loop answered"), std::string::npos) << log;
   std::ifstream records(out + "/episodes.jsonl");
   std::string line;
   ASSERT_TRUE(std::getline(records, line)) << log;
