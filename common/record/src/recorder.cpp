@@ -32,6 +32,19 @@ int64_t thread_cpu_ns() {
   return int64_t{t.tv_sec} * 1'000'000'000 + t.tv_nsec;
 }
 
+// Whether a thread of this process that went SCHED_IDLE may come back to SCHED_OTHER at `nice`
+// (root, CAP_SYS_NICE, or an RLIMIT_NICE of at least 20 - nice), tried on a thread of its own:
+// a thread that cannot come back stays SCHED_IDLE for good.
+bool may_leave_sched_idle(int nice) {
+  bool may = false;
+  std::thread([&] {
+    const sched_param param{};
+    may = setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), nice) == 0 &&
+          sched_setscheduler(0, SCHED_IDLE, &param) == 0 && sched_setscheduler(0, SCHED_OTHER, &param) == 0;
+  }).join();
+  return may;
+}
+
 int64_t realtime_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
@@ -178,23 +191,6 @@ struct Recorder::Impl {
     }
   }
 };
-
-namespace {
-
-// Whether a thread of this process that went SCHED_IDLE may come back to SCHED_OTHER at `nice`
-// (root, CAP_SYS_NICE, or an RLIMIT_NICE of at least 20 - nice), tried on a thread of its own:
-// a thread that cannot come back stays SCHED_IDLE for good.
-bool may_leave_sched_idle(int nice) {
-  bool may = false;
-  std::thread([&] {
-    const sched_param param{};
-    may = setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), nice) == 0 &&
-          sched_setscheduler(0, SCHED_IDLE, &param) == 0 && sched_setscheduler(0, SCHED_OTHER, &param) == 0;
-  }).join();
-  return may;
-}
-
-}  // namespace
 
 Recorder::Recorder(dds::Participant& participant, const std::string& path, RecorderOptions options)
     : impl_(std::make_unique<Impl>(path, std::move(options))) {
