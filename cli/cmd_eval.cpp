@@ -437,10 +437,13 @@ void run_eval(const EvalOptions& o) {
     rec.wall_s = std::chrono::duration<double>(Clock::now() - started).count();
     // The final status can overtake the last progress (of the final observation) and the last
     // action, which come from other writers: wait for them, bounded, when a reward service is
-    // scoring this episode and when this run hears its actions at all.
+    // scoring this episode and, in lockstep (where every step had its action), when this run
+    // hears its actions at all.
     const auto late_deadline = Clock::now() + std::chrono::seconds(2);
     auto progress_due = [&] { return !rec.progress.empty() && static_cast<int>(rec.progress.size()) <= horizon; };
-    auto action_due = [&] { return done && actions_seen.count > 0 && last_action_step + 1 < static_cast<int64_t>(s.step()); };
+    auto action_due = [&] {
+      return done && o.mode == "lockstep" && actions_seen.count > 0 && last_action_step + 1 < static_cast<int64_t>(s.step());
+    };
     while ((progress_due() || action_due()) && Clock::now() < late_deadline) {
       if (progress.take(drained, std::chrono::milliseconds(5))) keep_progress(drained);
       take_actions();
