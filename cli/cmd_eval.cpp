@@ -180,6 +180,7 @@ struct WarmupShortfall {
 struct ActionsSeen {
   uint32_t count = 0;
   uint32_t newest_adapter = 0;  // the newest adapter version they carried
+  int64_t last_step = -1;       // the latest step they were for
 };
 WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, const ActionsSeen& actions) {
   if (!warmup.finished)
@@ -374,7 +375,6 @@ void run_eval(const EvalOptions& o) {
                          bool continual = false) {
     disruption.clear();
     actions_seen = {};
-    int64_t last_action_step = -1;
     EpisodeRecord rec{task, arm, o.policy, "", seed, next_id++};
     msg::EpisodeCommand c = dds::make_sample<msg::EpisodeCommand>();
     c.episode_id(rec.episode_id);
@@ -400,7 +400,7 @@ void run_eval(const EvalOptions& o) {
         if (action.episode_id() != rec.episode_id) continue;
         ++actions_seen.count;
         actions_seen.newest_adapter = std::max(actions_seen.newest_adapter, action.adapter_version());
-        last_action_step = std::max<int64_t>(last_action_step, action.step());
+        actions_seen.last_step = std::max<int64_t>(actions_seen.last_step, action.step());
       }
     };
     if (!commands.write(c)) throw std::runtime_error("could not publish the episode command");
@@ -442,7 +442,7 @@ void run_eval(const EvalOptions& o) {
     const auto late_deadline = Clock::now() + std::chrono::seconds(2);
     auto progress_due = [&] { return !rec.progress.empty() && static_cast<int>(rec.progress.size()) <= horizon; };
     auto action_due = [&] {
-      return done && o.mode == "lockstep" && actions_seen.count > 0 && last_action_step + 1 < static_cast<int64_t>(s.step());
+      return done && o.mode == "lockstep" && actions_seen.count > 0 && actions_seen.last_step + 1 < static_cast<int64_t>(s.step());
     };
     while ((progress_due() || action_due()) && Clock::now() < late_deadline) {
       if (progress.take(drained, std::chrono::milliseconds(5))) keep_progress(drained);

@@ -162,12 +162,13 @@ struct Recorder::Impl {
         write_item(item);
         if (options.idle_while_ahead) set_writer_idle(false);
         bytes_written = writer.bytes_written();
-        writer_cpu_ns = thread_cpu_ns();
-        writer_input_bytes = writer.chunked_bytes();
         lock.lock();
         ++counts[item.topic_index].written;
         if (spare_buffers.size() < kSpareBuffers) spare_buffers.push_back(std::move(item.bytes));
       }
+      // The writer's account, once per drained queue rather than per message (a system call).
+      writer_cpu_ns = thread_cpu_ns();
+      writer_input_bytes = writer.chunked_bytes();
       if (flush_requests > flushes_done) {
         const uint64_t target = flush_requests;
         lock.unlock();
