@@ -1,6 +1,7 @@
 // mcap::Writer: messages stream into the open chunk (through zstd as they arrive, or into a buffer
 // when uncompressed); a full chunk is written with its message indexes; close() adds Data End, the
 // summary and the footer (layout in mcap.h).
+#define ZSTD_STATIC_LINKING_ONLY  // ZSTD_getCParams: a level's own parameters (exported by libzstd)
 #include <fcntl.h>
 #include <unistd.h>
 
@@ -210,10 +211,14 @@ Writer::Writer(const std::string& path, WriterOptions options) : state_(std::mak
     ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_compressionLevel, s.options.zstd_level);
     // A window over the whole chunk: camera frames repeat much of the frame before them, and a
     // frame's camera view repeats its observation's pixels, both further back than the level's
-    // own window; long-distance matching finds them, which is faster than encoding them again.
+    // own window (WriterOptions says why the hash table is larger too).
     int window_log = 10;
     while (window_log < 27 && (size_t{1} << window_log) < s.options.chunk_size_bytes) ++window_log;
     ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_windowLog, window_log);
+    const ZSTD_compressionParameters level = ZSTD_getCParams(s.options.zstd_level, s.options.chunk_size_bytes, 0);
+    if (s.options.min_hash_log > static_cast<int>(level.hashLog))
+      ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_hashLog,
+                             std::min(s.options.min_hash_log, ZSTD_cParam_getBounds(ZSTD_c_hashLog).upperBound));
     ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_enableLongDistanceMatching, s.options.long_distance_matching ? 1 : 0);
   }
   s.fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);

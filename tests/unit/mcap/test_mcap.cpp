@@ -239,6 +239,36 @@ TEST_F(Mcap, FastZstdLevelsReadBackIntact) {
   }
 }
 
+// Camera frames repeat most of the frame before them, about a megabyte back (the observation and
+// then its camera view, per step). The golden recording's real frames, rewritten with the default
+// options, compress to under 40% of what the level's own hash table (2^13 entries at level 1,
+// which cannot keep positions that far back) gives (here ~31%), and read back intact.
+TEST_F(Mcap, RecordedFramesReachTheFrameBeforeWithTheDefaultHashTable) {
+  Reader golden(std::string(TTVLA_SOURCE_DIR) + "/tests/data/golden/loop.mcap");
+  const std::vector<Message> messages = read_all(golden);
+  ASSERT_GT(golden.statistics().message_count, 100u);
+  auto rewrite = [&](const WriterOptions& options, const std::string& name) {
+    const std::string path = scratch(name);
+    {
+      Writer w(path, options);
+      for (const auto& [id, schema] : golden.schemas()) w.add_schema(schema);
+      for (const auto& [id, channel] : golden.channels()) w.add_channel(channel);
+      for (const Message& m : messages)
+        w.write(m.channel_id, m.sequence, m.log_time_ns, m.publish_time_ns, m.data.data(), m.data.size());
+    }
+    Reader r(path);
+    EXPECT_EQ(read_all(r), messages) << name;
+    return std::filesystem::file_size(path);
+  };
+  WriterOptions options;
+  options.chunk_size_bytes = 8 << 20;  // the recorder's
+  const uintmax_t with_defaults = rewrite(options, "defaults.mcap");
+  options.min_hash_log = 0;
+  const uintmax_t with_the_levels_table = rewrite(options, "levels_table.mcap");
+  EXPECT_LT(with_defaults * 5, with_the_levels_table * 2)
+      << with_defaults << " bytes with the default table, " << with_the_levels_table << " with the level's";
+}
+
 TEST_F(Mcap, WritingTheSameCallsGivesByteIdenticalFiles) {
   WriterOptions options;
   options.chunk_size_bytes = 1500;

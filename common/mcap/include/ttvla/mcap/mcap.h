@@ -124,9 +124,16 @@ struct WriterOptions {
   size_t chunk_size_bytes = 4 << 20;  // a chunk is closed when its uncompressed records reach this
   bool compress = true;               // zstd chunks; false writes compression ""
   int zstd_level = 1;
-  // zstd long-distance matching over a window of the chunk size: repeated content far back in a
-  // chunk (consecutive camera frames) costs little. Readers need no option for it.
-  bool long_distance_matching = true;
+  // The match finder's hash table has at least 2^min_hash_log entries (the level's own size if
+  // larger), over a window of the whole chunk. Camera frames repeat most of the frame before them
+  // (and a frame's camera view repeats its pixels), ~1 MB back: a table of 2^17 entries (512 KiB)
+  // keeps enough of those positions to find one match per changed region, and zstd's repeat
+  // offsets carry it across the rest. 0 keeps the level's own size (2^13 at level 1: too small to
+  // reach the frame before). Readers need no option for either setting.
+  int min_hash_log = 17;
+  // zstd's long-distance matcher: on camera frames no smaller and ~1.8x slower than the hash
+  // table above (docs/RESULTS.md), so off by default.
+  bool long_distance_matching = false;
   bool sync_on_flush = false;  // flush() also fdatasync()s: survives power loss, not just a crash
 };
 
