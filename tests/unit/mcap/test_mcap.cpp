@@ -241,7 +241,7 @@ TEST_F(Mcap, FastZstdLevelsReadBackIntact) {
 
 // Camera frames repeat most of the frame before them, about a megabyte back (the observation and
 // then its camera view, per step). The golden recording's real frames, rewritten with the default
-// options, compress to under 40% of what the level's own hash table (2^13 entries at level 1,
+// options, compress to under 40% of what the level's own hash table (2^14 entries at level 1,
 // which cannot keep positions that far back) gives (here ~31%), and read back intact.
 TEST_F(Mcap, RecordedFramesReachTheFrameBeforeWithTheDefaultHashTable) {
   Reader golden(std::string(TTVLA_SOURCE_DIR) + "/tests/data/golden/loop.mcap");

@@ -128,7 +128,7 @@ struct WriterOptions {
   // larger), over a window of the whole chunk. Camera frames repeat most of the frame before them
   // (and a frame's camera view repeats its pixels), ~1 MB back: a table of 2^17 entries (512 KiB)
   // keeps enough of those positions to find one match per changed region, and zstd's repeat
-  // offsets carry it across the rest. 0 keeps the level's own size (2^13 at level 1: too small to
+  // offsets carry it across the rest. 0 keeps the level's own size (2^14 at level 1: too small to
   // reach the frame before). Readers need no option for either setting.
   int min_hash_log = 17;
   // zstd's long-distance matcher: on camera frames no smaller and ~1.8x slower than the hash
