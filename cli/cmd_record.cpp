@@ -304,7 +304,7 @@ void add_record_commands(CLI::App& app) {
   record->add_flag("--no-images", record_options.no_images, "leave out the foxglove::RawImage camera channel");
   record->add_option("--duration", record_options.duration_s, "stop after this many seconds (no COMMAND)");
   record->add_option("--zstd-level", record_options.zstd_level,
-                     "chunk compression level (negative: zstd's fast levels, less CPU, larger files; 0: zstd's default, 3)")->capture_default_str()->check(CLI::Range(-22, 19));
+                     "chunk compression level (negative: zstd's fast levels, larger files for little CPU saved on camera frames; 0: zstd's default, 3)")->capture_default_str()->check(CLI::Range(-22, 19));
   record->add_option("--priority", record_options.priority,
                      "the recorder's CPU priority: low (nice 10, compression only on idle CPU while it keeps up) or "
                      "normal; the command keeps yours")

@@ -215,8 +215,8 @@ Writer::Writer(const std::string& path, WriterOptions options) : state_(std::mak
     int window_log = 10;
     while (window_log < 27 && (size_t{1} << window_log) < s.options.chunk_size_bytes) ++window_log;
     ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_windowLog, window_log);
-    const ZSTD_compressionParameters level = ZSTD_getCParams(s.options.zstd_level, s.options.chunk_size_bytes, 0);
-    if (s.options.min_hash_log > static_cast<int>(level.hashLog))
+    const ZSTD_compressionParameters levels_own = ZSTD_getCParams(s.options.zstd_level, s.options.chunk_size_bytes, 0);
+    if (s.options.min_hash_log > static_cast<int>(levels_own.hashLog))
       ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_hashLog,
                              std::min(s.options.min_hash_log, ZSTD_cParam_getBounds(ZSTD_c_hashLog).upperBound));
     ZSTD_CCtx_setParameter(s.cctx.get(), ZSTD_c_enableLongDistanceMatching, s.options.long_distance_matching ? 1 : 0);
