@@ -13,6 +13,7 @@
 #include <fstream>
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
 #include <tuple>
 #include <stdexcept>
@@ -32,6 +33,13 @@ namespace ttvla::cli {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// A float as an argument, every digit kept (std::to_string would turn --lr 1e-7 into 0.000000).
+std::string exact(double v) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.9g", v);
+  return text;
+}
 
 struct EvalOptions {
   CellFiles files;
@@ -58,6 +66,21 @@ struct EvalOptions {
   int epochs = 1;  // gradient steps per update
   bool continual = false;  // the adapter is kept from one episode of a task to the next
   std::string advantage = "progress";
+  // --arms deploy: the deployment-time learner's settings (ttvla-learner --mode deploy)
+  struct Deploy {
+    float lr = 3e-4f;
+    int epochs = 1;
+    std::string credit = "to-go";
+    int replay_episodes = 16, minibatch = 64, warmup_episodes = 8, guard_window = 12;
+    double kl_coef = 0.05, kl_max = 3.0, guard_margin = 0.1;
+    // As ttvla-learner arguments; also what the workers of --workers pass on.
+    std::vector<std::string> learner_args() const {
+      return {"--lr", exact(lr), "--epochs", std::to_string(epochs), "--credit", credit,
+              "--replay-episodes", std::to_string(replay_episodes), "--minibatch", std::to_string(minibatch),
+              "--warmup-episodes", std::to_string(warmup_episodes), "--guard-window", std::to_string(guard_window),
+              "--kl-coef", exact(kl_coef), "--kl-max", exact(kl_max), "--guard-margin", exact(guard_margin)};
+    }
+  } deploy;
   bool resume = false;
   int restarts = 3;  // per local service
   int retries = 2;   // per episode disrupted by a service that died
@@ -82,13 +105,6 @@ int shard_of(size_t task_index, uint64_t trial, int trials, int shards) {
   return static_cast<int>((task_index * static_cast<size_t>(trials) + trial) % static_cast<size_t>(shards));
 }
 
-// A float as an argument, every digit kept (std::to_string would turn --lr 1e-7 into 0.000000).
-std::string exact(double v) {
-  char text[32];
-  std::snprintf(text, sizeof text, "%.9g", v);
-  return text;
-}
-
 // The options as `ttvla eval` arguments, for the worker processes of --workers (all but --out,
 // --domain, --workers and the shard, which the caller sets per worker).
 std::vector<std::string> to_args(const EvalOptions& o) {
@@ -102,6 +118,9 @@ std::vector<std::string> to_args(const EvalOptions& o) {
                                 "--epochs", std::to_string(o.epochs), "--advantage", o.advantage,
                                 "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
                                 "--services", o.services};
+  // The deploy settings as this command's --deploy-* options.
+  const auto deploy = o.deploy.learner_args();
+  for (size_t i = 0; i + 1 < deploy.size(); i += 2) a.insert(a.end(), {"--deploy-" + deploy[i].substr(2), deploy[i + 1]});
   if (o.greedy) a.push_back("--greedy");
   if (o.continual) a.push_back("--continual");
   if (o.resume) a.push_back("--resume");
@@ -123,6 +142,10 @@ nlohmann::json report_header(const EvalOptions& o) {
     j["epochs"] = o.epochs;
     j["continual"] = o.continual;
     j["advantage"] = o.advantage;
+    if (o.arms.find("deploy") != std::string::npos) {
+      const auto args = o.deploy.learner_args();
+      for (size_t i = 0; i + 1 < args.size(); i += 2) j["deploy"][args[i].substr(2)] = args[i + 1];
+    }
   }
   return j;
 }
@@ -205,15 +228,53 @@ int run_domain(const EvalOptions& o, uint32_t count, dds::DomainLease& lease) {
   return o.domain >= 0 ? o.domain : static_cast<int>(dds::domain_from_env_or_lease(lease, count));
 }
 
+// The arms with a reward service and a learner: ttvla (the paper's per-episode learner) and
+// deploy (the deployment-time learner, its adapter kept across a task's episodes).
+bool learns(const std::string& arm) { return arm == "ttvla" || arm == "deploy"; }
+
+// The learner's --diagnostics file, read as it grows: each episode's update lines.
+class UpdateLog {
+ public:
+  explicit UpdateLog(std::string path) : path_(std::move(path)) {}
+  const std::string& path() const { return path_; }
+  // The lines of `episode_id` written since the last call, waiting (bounded) until `expected`
+  // of them have come: the last update of an episode follows its final step.
+  nlohmann::json take(uint64_t episode_id, size_t expected, std::chrono::milliseconds wait) {
+    nlohmann::json out = nlohmann::json::array();
+    const auto deadline = Clock::now() + wait;
+    for (;;) {
+      std::ifstream in(path_);
+      in.seekg(static_cast<std::streamoff>(offset_));
+      std::string line;
+      while (in && std::getline(in, line)) {
+        if (in.eof()) break;  // a line still being written: read again next time
+        offset_ += line.size() + 1;
+        try {
+          nlohmann::json j = nlohmann::json::parse(line);
+          if (j.value("episode_id", uint64_t{0}) == episode_id) out.push_back(std::move(j));
+        } catch (const nlohmann::json::exception&) {
+          std::fprintf(stderr, "%s: skipping a line that is not JSON\n", path_.c_str());
+        }
+      }
+      if (out.size() >= expected || Clock::now() >= deadline) return out;
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+  }
+
+ private:
+  std::string path_;
+  size_t offset_ = 0;
+};
+
 void run_eval(const EvalOptions& o) {
   if (o.trials <= 0) throw std::invalid_argument("--trials must be > 0");
   if (o.out.empty()) throw std::invalid_argument("--out is required");
   const std::vector<std::string> arms = split(o.arms, ',');
   for (const auto& arm : arms) {
-    if (arm != "baseline" && arm != "ttvla")
-      throw std::invalid_argument("--arms: unknown arm '" + arm + "' (known: baseline, ttvla)");
-    if (arm == "ttvla" && o.policy != "vla")
-      throw std::invalid_argument("--arms ttvla needs --policy vla (the expert does not adapt)");
+    if (arm != "baseline" && !learns(arm))
+      throw std::invalid_argument("--arms: unknown arm '" + arm + "' (known: baseline, ttvla, deploy)");
+    if (learns(arm) && o.policy != "vla")
+      throw std::invalid_argument("--arms " + arm + " needs --policy vla (the expert does not adapt)");
   }
   const bool external = o.services == "external";
   if (external && arms.size() != 1)
@@ -455,17 +516,25 @@ void run_eval(const EvalOptions& o) {
     // The TT-VLA arm adds the reward and learner participants for its episodes only: while no
     // learner is on the graph, the inference service never waits for or receives adapters.
     std::vector<std::unique_ptr<ChildProcess>> arm_services;
-    if (arm == "ttvla") {
+    std::optional<UpdateLog> update_log;
+    if (learns(arm)) {
       if (!external && o.estimator != "external")  // external: the user's own publisher of ttvla/progress joins
         arm_services.push_back(std::make_unique<ChildProcess>(
             bin + "/ttvla-reward", std::vector<std::string>{"--estimator", o.estimator, "--weights", o.progress_weights},
             o.out + "/logs/ttvla-reward.log"));
-      if (!external)
-        arm_services.push_back(std::make_unique<ChildProcess>(
-            bin + "/ttvla-learner", std::vector<std::string>{"--weights", o.weights, "--update-interval",
-                                                             std::to_string(o.update_interval), "--lr", exact(o.lr),
-                                                             "--epochs", std::to_string(o.epochs), "--advantage", o.advantage},
-            o.out + "/logs/ttvla-learner.log"));
+      if (!external) {
+        update_log.emplace(o.out + "/logs/" + arm + "-updates.jsonl");
+        std::vector<std::string> args = {"--weights", o.weights, "--update-interval", std::to_string(o.update_interval),
+                                         "--diagnostics", update_log->path(), "--mode", arm};
+        if (arm == "deploy") {
+          const auto deploy = o.deploy.learner_args();
+          args.insert(args.end(), deploy.begin(), deploy.end());
+        } else {
+          args.insert(args.end(), {"--lr", exact(o.lr), "--epochs", std::to_string(o.epochs), "--advantage", o.advantage});
+        }
+        arm_services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-learner", args,
+                                                              o.out + "/logs/" + (arm == "ttvla" ? std::string("ttvla") : arm) + "-learner.log"));
+      }
     }
     // The process of a suspect, when this run started it.
     auto local_service = [&](WarmupSuspect suspect) -> ChildProcess* {
@@ -493,7 +562,7 @@ void run_eval(const EvalOptions& o) {
       for (int attempt = 1;; ++attempt) {
         // At once when nothing changed since the last attempt; after a restart, until it joined.
         wait_for_sim_and_policy();
-        if (arm != "ttvla") return;
+        if (!learns(arm)) return;
         wait_for_arm_services(arm_services);
         const EpisodeRecord warmup = run_episode(tasks.front(), arm, o.seed, o.update_interval + 1);
         const WarmupShortfall shortfall = warmup_shortfall(warmup, o.update_interval + 1, actions_seen);
@@ -536,7 +605,8 @@ void run_eval(const EvalOptions& o) {
         const uint64_t seed = o.seed + static_cast<uint64_t>(trial);
         if (on_record.count({task, arm, seed})) continue;
         // --continual: every episode of the task after the first this run starts keeps the adapter.
-        const bool continual = o.continual && arm == "ttvla" && run_of_task++ > 0;
+        // deploy: always so.
+        const bool continual = ((o.continual && arm == "ttvla") || arm == "deploy") && run_of_task++ > 0;
         EpisodeRecord rec = run_episode(task, arm, seed, o.horizon_steps, continual);
         for (int retry = 1; !disruption.empty() && retry <= o.retries; ++retry) {
           std::fprintf(stderr, "\nepisode %s seed %llu: %s; running it again (retry %d of %d)\n", task.c_str(),
@@ -544,6 +614,9 @@ void run_eval(const EvalOptions& o) {
           ready_for_episodes();
           rec = run_episode(task, arm, seed, o.horizon_steps, continual);
         }
+        if (update_log)  // one update per K steps, the last after the final step
+          rec.updates = update_log->take(rec.episode_id, static_cast<size_t>(o.horizon_steps / o.update_interval),
+                                         std::chrono::seconds(2));
         if (!disruption.empty()) rec.finished = false;  // kept, with its reason, as not finished
         successes += rec.success;
         records.push_back(rec);
@@ -649,6 +722,18 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
                   "gae, or random-sign (+-r_t, a control); ttrl: the TTRL baseline instead of TT-VLA (majority-vote "
                   "pseudo-labels; use --update-interval 1)")
       ->check(CLI::IsMember(learner::advantage_option_names()))->capture_default_str();
+  auto& D = o.deploy;
+  cmd->add_option("--deploy-lr", D.lr, "--arms deploy: the learner's AdamW learning rate")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--deploy-epochs", D.epochs, "--arms deploy: minibatch steps per update")->check(CLI::Range(1, 64))->capture_default_str();
+  cmd->add_option("--deploy-credit", D.credit, "--arms deploy: to-go (progress still to come from each step) or episode (its return), against the replay's mean")
+      ->check(CLI::IsMember({"to-go", "episode"}))->capture_default_str();
+  cmd->add_option("--deploy-replay-episodes", D.replay_episodes, "--arms deploy: finished episodes in the replay")->check(CLI::Range(1, 1000))->capture_default_str();
+  cmd->add_option("--deploy-minibatch", D.minibatch, "--arms deploy: transitions per step")->check(CLI::Range(1, 4096))->capture_default_str();
+  cmd->add_option("--deploy-warmup-episodes", D.warmup_episodes, "--arms deploy: episodes with the base policy first")->check(CLI::Range(0, 1000))->capture_default_str();
+  cmd->add_option("--deploy-guard-window", D.guard_window, "--arms deploy: the guard's rolling window (episodes)")->check(CLI::Range(1, 1000))->capture_default_str();
+  cmd->add_option("--deploy-kl-coef", D.kl_coef, "--arms deploy: beta of the KL-to-base penalty")->check(CLI::NonNegativeNumber)->capture_default_str();
+  cmd->add_option("--deploy-kl-max", D.kl_max, "--arms deploy: bound on KL to the base per step (nats)")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--deploy-guard-margin", D.guard_margin, "--arms deploy: roll back below the base's mean progress return by this much")->check(CLI::NonNegativeNumber)->capture_default_str();
   cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();

@@ -54,9 +54,11 @@ std::string percent(double v) {
 }  // namespace
 
 nlohmann::json EpisodeRecord::to_json() const {
-  return {{"task", task},     {"arm", arm},           {"policy", policy},   {"seed", seed},
-          {"episode_id", episode_id}, {"finished", finished}, {"success", success}, {"reason", reason},
-          {"wall_s", wall_s}, {"progress", progress}};
+  nlohmann::json j = {{"task", task},     {"arm", arm},           {"policy", policy},   {"seed", seed},
+                      {"episode_id", episode_id}, {"finished", finished}, {"success", success}, {"reason", reason},
+                      {"wall_s", wall_s}, {"progress", progress}};
+  if (!updates.empty()) j["updates"] = updates;
+  return j;
 }
 
 EpisodeRecord EpisodeRecord::from_json(const nlohmann::json& j) {
@@ -71,6 +73,10 @@ EpisodeRecord EpisodeRecord::from_json(const nlohmann::json& j) {
   r.reason = j.at("reason").get<std::string>();
   r.wall_s = j.at("wall_s").get<double>();
   if (j.contains("progress")) r.progress = j["progress"].get<std::vector<float>>();
+  if (j.contains("updates")) {
+    if (!j["updates"].is_array()) throw std::invalid_argument("'updates' is not an array");
+    r.updates = j["updates"];
+  }
   return r;
 }
 

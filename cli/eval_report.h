@@ -22,6 +22,9 @@ struct EpisodeRecord {
   bool success = false, finished = false;
   double wall_s = 0;
   std::vector<float> progress;  // p_t per step from the reward service (-1 where none came)
+  // The learner's updates during the episode, as its --diagnostics lines (statistics and how far
+  // each moved the policy); empty for the baseline or a learner this run did not start.
+  nlohmann::json updates = nlohmann::json::array();
 
   nlohmann::json to_json() const;
   static EpisodeRecord from_json(const nlohmann::json& j);

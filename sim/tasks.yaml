@@ -44,6 +44,7 @@ defaults:
   reposition_min_receptacle_distance_m: 0.07
   overlay: none
   overlay_alpha: 0.0
+  action_rotation_deg: 0.0
 
 tasks:
   - {id: training,    label: "Training",    group: training}
@@ -70,9 +71,15 @@ tasks:
      grid_half_extent_m: 0.105, grid_points: 8}
   - {id: multi_recep, label: "M Recep.",    group: semantics, receptacle_set: unseen, receptacle_count: 2,
      grid_half_extent_m: 0.105, grid_points: 8}
+  # A positive control for adaptation, not one of the paper's tasks: the training scene with the
+  # commanded xy translation executed turned by 55 degrees (a miscalibrated camera-to-arm
+  # transform). The closed-loop expert still solves it; the shipped policy loses most of its
+  # successes; a learner that adapts can win them back. docs/ADAPTATION.md has the numbers.
+  - {id: calib_shift, label: "Calib. Shift", group: control, action_rotation_deg: 55}
 
 suites:
   training: [training]
+  control: [calib_shift]
   execution: [obj_pos, robot_pose, obj_rep]
   vision: [table, texture_w, texture_s, noise_w, noise_s]
   semantics: [object, recep, instruct, mobj_ind, mobj_ood, dist_recep, multi_recep]

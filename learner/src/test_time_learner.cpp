@@ -5,7 +5,10 @@
 #include <array>
 #include <cassert>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
+
+#include "ttvla/learner/ppo.h"
 
 namespace ttvla::learner {
 namespace {
@@ -19,16 +22,40 @@ policy::CompactVla with_adapter(policy::CompactVla model, const TestTimeLearnerC
 
 }  // namespace
 
+LearnerMode learner_mode_from_name(const std::string& name) {
+  if (name == "ttvla") return LearnerMode::per_episode;
+  if (name == "deploy") return LearnerMode::deploy;
+  throw std::invalid_argument("learner mode '" + name + "': not one of ttvla, deploy");
+}
+
 TestTimeLearner::TestTimeLearner(policy::CompactVla base, const TestTimeLearnerConfig& config)
-    : model_(with_adapter(std::move(base), config)),
+    : base_(base),
+      model_(with_adapter(std::move(base), config)),
       config_(config),
       buffer_(config.buffer),
       ppo_model_(model_, config.buffer.capacity),
-      updater_(ppo_model_, config.ppo) {
+      updater_(ppo_model_, config.ppo),
+      replay_(config.deploy),
+      guard_(config.deploy) {
   if (config.ttrl_candidates < 0 || (config.ttrl_candidates > 0 && config.ppo.advantage != AdvantageMode::progress))
     throw std::invalid_argument("test-time learner: TTRL needs ttrl_candidates >= 1 and the plain reward advantage");
+  const DeployConfig& d = config.deploy;
+  if (config.mode == LearnerMode::deploy) {
+    if (config.ttrl_candidates > 0) throw std::invalid_argument("test-time learner: TTRL is a per-episode mode");
+    if (d.replay_episodes < 1 || d.minibatch < 1 || d.guard_window < 1 || d.warmup_episodes < 0 ||
+        !(d.kl_coef >= 0) || !(d.kl_max > 0) || !(d.advantage_std_floor > 0) || !(d.guard_margin >= 0))
+      throw std::invalid_argument(
+          "test-time learner: deploy needs replay_episodes, minibatch and guard_window >= 1, warmup_episodes >= 0, "
+          "kl_coef >= 0, kl_max > 0, advantage_std_floor > 0 and guard_margin >= 0");
+  }
   base_model_id_ = model_.base_model_id();  // of the base tensors only, as the inference service's
   initial_adapter_ = model_.export_adapter(base_model_id_);
+  trusted_adapter_ = initial_adapter_;
+  model_.init_grad(deploy_grad_);
+  deploy_params_ = model_.lora_params(deploy_grad_);
+  deploy_optimiser_.emplace(config.ppo.adam, deploy_params_);
+  deploy_snapshot_.resize(deploy_params_.size());
+  for (size_t i = 0; i < deploy_params_.size(); ++i) deploy_snapshot_[i].resize(deploy_params_[i].size);
 }
 
 std::vector<std::string> advantage_option_names() {
@@ -39,17 +66,28 @@ std::vector<std::string> advantage_option_names() {
 }
 
 void TestTimeLearner::begin_episode(uint64_t episode_id, uint32_t horizon, bool continual) {
+  // deploy: an episode whose last transition never joined enters the replay with what it has.
+  if (config_.mode == LearnerMode::deploy && continual && buffer_.episode()) finish_deploy_episode();
   buffer_.begin_episode(episode_id, horizon);
   ppo_model_.clear();
   ttrl_rng_ = Rng(config_.lora_seed ^ (episode_id * 0x9e3779b97f4a7c15ULL), 0x771);
+  horizon_ = horizon, episode_updates_ = 0, episode_transitions_ = 0, last_step_ = -1;
+  current_ = {};
+  current_.episode_id = episode_id;
+  current_rows_.clear(), current_tokens_.clear(), current_logp_.clear();
   if (continual) return;
   // Same shapes: the LoRA buffers stay in place, so the updater's parameter views stay valid.
   model_.import_adapter(initial_adapter_, "the initial adapter", base_model_id_);
   updater_.reset();
   version_ = 0;
+  replay_.clear();
+  guard_.reset();
+  trusted_adapter_ = initial_adapter_;
+  deploy_optimiser_->reset();
 }
 
 void TestTimeLearner::end_episode() {
+  if (config_.mode == LearnerMode::deploy && buffer_.episode()) finish_deploy_episode();
   buffer_.end_episode();
   ppo_model_.clear();
 }
@@ -65,23 +103,204 @@ Verdict TestTimeLearner::add_observation(uint64_t episode_id, uint32_t step, con
   return buffer_.add(ObservationPart{episode_id, step, handle});
 }
 
+PolicyShift TestTimeLearner::shift_of(const policy::Matrix& before, const policy::Matrix& after,
+                                      const policy::Matrix& base, const Eigen::VectorXd& advantage) const {
+  PolicyShift s;
+  s.kl_to_base = mean_grouped_kl(after, base);
+  s.kl_step = mean_grouped_kl(after, before);
+  s.entropy = mean_group_entropy(after);
+  s.adapter_norm = adapter_norm(model_);
+  if (advantage.size() > 0) {
+    s.advantage_mean = advantage.mean();
+    s.advantage_std = std::sqrt((advantage.array() - s.advantage_mean).square().mean());
+  }
+  return s;
+}
+
 void TestTimeLearner::update(std::vector<AdapterUpdate>& out) {
+  if (config_.mode == LearnerMode::deploy) return deploy_update(out);
+  per_episode_update(out);
+}
+
+void TestTimeLearner::per_episode_update(std::vector<AdapterUpdate>& out) {
   while (buffer_.pop_batch(batch_)) {
     AdapterUpdate u;
+    ppo_model_.log_prob(batch_);
+    lp_before_ = ppo_model_.last_log_probs();
     if (config_.ttrl_candidates > 0) {
-      ppo_model_.log_prob(batch_);
-      candidates_ = ttrl_candidates(batch_, ppo_model_.last_log_probs(), config_.ttrl_candidates, ttrl_rng_);
+      candidates_ = ttrl_candidates(batch_, lp_before_, config_.ttrl_candidates, ttrl_rng_);
       u.stats = updater_.update(candidates_);
     } else {
       u.stats = updater_.update(batch_);
     }
     if (!u.stats.applied) ++updates_undone_;
+    ppo_model_.log_prob(batch_);
+    lp_after_ = ppo_model_.last_log_probs();
+    ppo_model_.log_probs_under(base_, batch_, base_ws_, lp_base_);
+    u.shift = shift_of(lp_before_, lp_after_, lp_base_, u.stats.advantage);
     u.version = ++version_;
     u.episode_id = batch_.back().episode_id;
     u.after_step = batch_.back().step;
     u.adapter = model_.export_adapter(base_model_id_);
     out.push_back(std::move(u));
   }
+}
+
+void TestTimeLearner::deploy_update(std::vector<AdapterUpdate>& out) {
+  if (buffer_.pop_all(ready_) == 0) return;
+  const Eigen::Index width = model_.fusion_features();
+  std::string guard_event;
+  for (const Transition& t : ready_) {
+    const auto row = ppo_model_.feature_row(t.observation);
+    current_rows_.insert(current_rows_.end(), row.data(), row.data() + width);
+    current_tokens_.insert(current_tokens_.end(), t.tokens.begin(), t.tokens.end());
+    current_logp_.push_back(t.logp_old);
+    if (current_.progress.empty()) current_.progress.push_back(t.progress);
+    current_.progress.push_back(t.next_progress);  // a gap leaves the curve one step short there
+    ++episode_transitions_;
+    last_step_ = t.step;
+    // The episode's last transition: it enters the replay before the update it completes.
+    if (horizon_ > 0 && t.step + 1 == horizon_) guard_event = finish_deploy_episode();
+    // One update per K joined transitions, as TT-VLA's cadence (the inference service waits for it).
+    if (episode_transitions_ % config_.buffer.batch_size == 0) {
+      AdapterUpdate u;
+      u.version = ++version_;
+      u.episode_id = t.episode_id;
+      u.after_step = t.step;
+      if (guard_event.rfind("rolled back", 0) == 0)
+        u.stats.skipped = "rolled back: the restored adapter is published as it is";
+      else
+        deploy_steps(u);
+      if (!u.stats.applied && u.stats.skipped.rfind("warm-up", 0) != 0 && u.stats.skipped.rfind("rolled back", 0) != 0)
+        ++updates_undone_;
+      if (!u.stats.applied) u.shift.adapter_norm = adapter_norm(model_);
+      u.guard = std::move(guard_event);
+      guard_event.clear();
+      u.adapter = model_.export_adapter(base_model_id_);
+      out.push_back(std::move(u));
+      ++episode_updates_;
+    }
+  }
+}
+
+std::string TestTimeLearner::finish_deploy_episode() {
+  if (current_logp_.empty()) return "";
+  const Eigen::Index n = static_cast<Eigen::Index>(current_logp_.size()), width = model_.fusion_features();
+  ReplayEpisode& e = current_;
+  e.features = Eigen::Map<const policy::Matrix>(current_rows_.data(), n, width);
+  e.tokens.resize(n, kActionDims);
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (int d = 0; d < kActionDims; ++d) e.tokens(i, d) = current_tokens_[static_cast<size_t>(i * kActionDims + d)];
+  e.logp_old = Eigen::Map<const Eigen::VectorXd>(current_logp_.data(), n);
+  e.progress.resize(static_cast<size_t>(n) + 1, e.progress.empty() ? 0.0 : e.progress.back());
+  const double ret = e.progress_return();
+  const uint64_t id = e.episode_id;
+  replay_.add(std::move(e));
+  current_ = {};
+  current_.episode_id = id;
+  current_rows_.clear(), current_tokens_.clear(), current_logp_.clear();
+  char line[200];
+  switch (guard_.after_episode(ret)) {
+    case DeployGuard::Decision::warm_up:
+      std::snprintf(line, sizeof line, "warm-up episode: progress return %.3f with the base policy", ret);
+      return line;
+    case DeployGuard::Decision::keep: return "";
+    case DeployGuard::Decision::trust:
+      trusted_adapter_ = model_.export_adapter(base_model_id_);
+      return "";
+    case DeployGuard::Decision::roll_back:
+      model_.import_adapter(trusted_adapter_, "the last trusted adapter", base_model_id_);
+      deploy_optimiser_->reset();
+      return "rolled back to the last trusted adapter: " + guard_.reason();
+  }
+  return "";
+}
+
+void TestTimeLearner::deploy_steps(AdapterUpdate& u) {
+  PpoUpdateStats& st = u.stats;
+  if (!guard_.learning() || replay_.empty()) {
+    st.skipped = replay_.empty() ? "warm-up: no completed episode yet" : "warm-up: measuring the base policy";
+    u.shift.adapter_norm = adapter_norm(model_);
+    return;
+  }
+  const DeployConfig& d = config_.deploy;
+  // Draws depend on (seed, episode, version) only: lockstep runs repeat exactly.
+  Rng rng(config_.lora_seed ^ (u.episode_id * 0x9e3779b97f4a7c15ULL) ^ (uint64_t{u.version} << 32), 0xd3e);
+  for (int epoch = 0; epoch < config_.ppo.epochs; ++epoch) {
+    replay_.sample(d.minibatch, rng, mb_features_, mb_tokens_, mb_logp_old_, mb_advantage_);
+    for (size_t i = 0; i < deploy_params_.size(); ++i)
+      std::copy(deploy_params_[i].value, deploy_params_[i].value + deploy_params_[i].size, deploy_snapshot_[i].begin());
+    auto undo = [&](const std::string& why) {
+      for (size_t i = 0; i < deploy_params_.size(); ++i)
+        std::copy(deploy_snapshot_[i].begin(), deploy_snapshot_[i].end(), deploy_params_[i].value);
+      st.skipped = why;
+    };
+    model_.forward_features(mb_features_, mb_ws_);
+    model_.log_prob(mb_ws_, mb_tokens_, mb_logp_);
+    lp_before_ = mb_ws_.log_probs;
+    base_.forward_features(mb_features_, base_ws_);
+    lp_base_ = base_ws_.log_probs;
+    PpoResult ppo;
+    try {
+      ppo = ppo_clip_objective(mb_logp_.cast<double>(), mb_logp_old_, mb_advantage_, config_.ppo.clip_eps);
+    } catch (const std::invalid_argument& e) {
+      undo(e.what());
+      break;
+    }
+    // d loss / d logits: the clipped objective's, plus beta * mean_i KL(p_i || base_i), whose
+    // gradient per group is p (log p - log q - KL_d).
+    policy::log_prob_backward(lp_before_, mb_tokens_, ppo.dloss_dlogp.cast<float>(), dlogits_);
+    if (d.kl_coef > 0) {
+      const int bins = static_cast<int>(lp_before_.cols()) / kActionDims;
+      const float beta = static_cast<float>(d.kl_coef / static_cast<double>(mb_features_.rows()));
+      for (Eigen::Index i = 0; i < lp_before_.rows(); ++i)
+        for (int g = 0; g < kActionDims; ++g) {
+          const auto lp = lp_before_.row(i).segment(g * bins, bins).array();
+          const auto diff = lp - lp_base_.row(i).segment(g * bins, bins).array();
+          const float kl = (lp.exp() * diff).sum();
+          dlogits_.row(i).segment(g * bins, bins).array() += beta * lp.exp() * (diff - kl);
+        }
+    }
+    deploy_grad_.set_zero();
+    model_.backward_logits(dlogits_, mb_ws_, deploy_grad_, /*train_base=*/false);
+    bool finite = true;
+    for (const auto& p : deploy_params_)
+      for (size_t i = 0; i < p.size && finite; ++i) finite = std::isfinite(p.grad[i]);
+    if (!finite) {
+      undo("non-finite gradient");
+      break;
+    }
+    const float norm = policy::clip_grad_norm(
+        deploy_params_, config_.ppo.max_grad_norm > 0 ? config_.ppo.max_grad_norm : std::numeric_limits<float>::infinity());
+    deploy_optimiser_->step();
+    model_.forward_features(mb_features_, mb_ws_);
+    lp_after_ = mb_ws_.log_probs;
+    const double kl_to_base = mean_grouped_kl(lp_after_, lp_base_);
+    if (!lp_after_.allFinite()) {
+      undo("non-finite parameter after the step");
+      deploy_optimiser_->reset();
+      break;
+    }
+    if (kl_to_base > d.kl_max) {
+      undo("the step would take KL to the base policy to " + std::to_string(kl_to_base) + " nats (bound " +
+           std::to_string(d.kl_max) + ")");
+      break;
+    }
+    if (epoch == 0) {
+      st.loss = ppo.loss;
+      st.clipped_fraction = ppo.clipped_fraction;
+      st.inactive_fraction = ppo.inactive_fraction;
+      st.ratio_mean = ppo.ratio_mean, st.ratio_min = ppo.ratio_min, st.ratio_max = ppo.ratio_max;
+      st.approx_kl = ppo.approx_kl;
+      st.grad_norm = norm;
+      st.advantage = mb_advantage_;
+    }
+    ++st.epochs;
+    u.shift = shift_of(lp_before_, lp_after_, lp_base_, mb_advantage_);
+  }
+  st.applied = st.epochs > 0 && st.skipped.empty();
+  if (st.epochs > 0 && !st.skipped.empty()) st.applied = true;  // earlier epochs stand
+  if (st.epochs == 0) u.shift.adapter_norm = adapter_norm(model_);
 }
 
 std::vector<Transition> ttrl_candidates(const std::vector<Transition>& batch, const policy::Matrix& log_probs,

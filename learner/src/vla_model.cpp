@@ -28,7 +28,7 @@ ObservationHandle VlaPpoModel::add_observation(const policy::VlaInput& input) {
 
 void VlaPpoModel::clear() { first_valid_ = next_handle_; }
 
-Eigen::VectorXd VlaPpoModel::log_prob(const std::vector<Transition>& batch) {
+void VlaPpoModel::gather(const std::vector<Transition>& batch) {
   const Eigen::Index n = static_cast<Eigen::Index>(batch.size());
   batch_features_.resize(n, features_.cols());
   tokens_.resize(n, policy::ActionTokenizer::kDims);
@@ -45,9 +45,20 @@ Eigen::VectorXd VlaPpoModel::log_prob(const std::vector<Transition>& batch) {
     batch_features_.row(i) = features_.row(static_cast<Eigen::Index>(t.observation % capacity_));
     for (int d = 0; d < policy::ActionTokenizer::kDims; ++d) tokens_(i, d) = t.tokens[static_cast<size_t>(d)];
   }
+}
+
+Eigen::VectorXd VlaPpoModel::log_prob(const std::vector<Transition>& batch) {
+  gather(batch);
   model_.forward_features(batch_features_, ws_);
   model_.log_prob(ws_, tokens_, logp_);
   return logp_.cast<double>();
+}
+
+void VlaPpoModel::log_probs_under(const policy::CompactVla& other, const std::vector<Transition>& batch,
+                                  policy::VlaWorkspace& ws, policy::Matrix& out) {
+  gather(batch);
+  other.forward_features(batch_features_, ws);
+  out = ws.log_probs;
 }
 
 void VlaPpoModel::backward(const Eigen::VectorXd& dloss_dlogp) {

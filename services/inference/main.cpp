@@ -123,6 +123,12 @@ class InferenceService {
         commands_by_episode_[c.episode_id()] = c;
       it = commands_by_episode_.find(episode_id);
     }
+    // What the learner publishes per episode: one update per K joined transitions, so
+    // floor(horizon / K) of them, the last after the episode's final step.
+    const uint32_t versions_after_previous =
+        options_.update_interval > 0 && horizon_ > 0 ? first_version_ + horizon_ / static_cast<uint32_t>(options_.update_interval)
+                                                     : adapter_version_;
+    const bool previous_known = episode_ != ~0ull && horizon_ > 0;
     episode_ = episode_id;
     if (it == commands_by_episode_.end()) {
       spdlog::warn("episode {}: no EpisodeCommand seen; sampling from seed = episode id, lockstep", episode_id);
@@ -135,7 +141,10 @@ class InferenceService {
     commands_by_episode_.erase(commands_by_episode_.begin(), commands_by_episode_.upper_bound(episode_id));
     actor_.start_episode(seed_, continual_);
     if (!continual_) adapter_version_ = 0;
-    first_version_ = adapter_version_;
+    // Continual: the previous episode's last update (after its final step) is due before this
+    // episode's step 0, whether or not it has arrived yet; otherwise which adapter step 0 used
+    // would depend on timing.
+    first_version_ = continual_ && previous_known ? std::max(adapter_version_, versions_after_previous) : adapter_version_;
     spdlog::info("episode {}: seed {}, {}{}", episode_id, seed_, lockstep_ ? "lockstep" : "realtime",
                  continual_ ? ", continual" : "");
   }

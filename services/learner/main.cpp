@@ -5,9 +5,14 @@
 // their first message and reset the adapter unless the EpisodeCommand says continual; an episode
 // ends when the next one begins (not at the sim's final status, which can overtake the last
 // action and progress on their topics). Invalid or misplaced messages are counted by reason.
+// --mode deploy: the deployment-time learner (docs/ADAPTATION.md), same topics and cadence.
+// --diagnostics FILE: one JSON line per update (how far it moved the policy), which `ttvla eval`
+// attaches to its episodes.
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 #include <chrono>
+#include <fstream>
 #include <map>
 #include <string_view>
 #include <thread>
@@ -28,6 +33,9 @@ struct Options {
   learner::TestTimeLearnerConfig learner;
   std::string lora_layers = "fc1,fc2,head";
   std::string advantage = "progress";
+  std::string mode = "ttvla";
+  std::string credit = "to-go";
+  std::string diagnostics;  // JSON lines file, one per update; empty: none
 };
 
 class LearnerService {
@@ -40,7 +48,12 @@ class LearnerService {
         actions_(participant_),
         progress_(participant_),
         commands_(participant_),
-        deltas_(participant_) {}
+        deltas_(participant_) {
+    if (!o.diagnostics.empty()) {
+      diagnostics_.open(o.diagnostics, std::ios::app);
+      if (!diagnostics_) throw std::runtime_error("--diagnostics " + o.diagnostics + ": cannot open for appending");
+    }
+  }
 
   void run() {
     // Ready once the whole loop is on the graph: a sim (observations), an inference service
@@ -60,10 +73,11 @@ class LearnerService {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     if (const std::string absent = missing(); !absent.empty() && !shutdown_requested())
       spdlog::warn("not matched after 60 s: {}; going on, episodes may lose their first steps", absent);
-    spdlog::info("ready on domain {}: base model {}, K {}, lr {}, epochs {}, eps {}, advantage {}, LoRA {} (r {}, alpha {})",
-                 participant_.domain_id(), learner_.base_model_id(), options_.learner.buffer.batch_size,
+    spdlog::info("ready on domain {}: mode {}, base model {}, K {}, lr {}, epochs {}, eps {}, {} {}, LoRA {} (r {}, alpha {})",
+                 participant_.domain_id(), options_.mode, learner_.base_model_id(), options_.learner.buffer.batch_size,
                  options_.learner.ppo.adam.lr, options_.learner.ppo.epochs, options_.learner.ppo.clip_eps,
-                 options_.advantage, options_.lora_layers,
+                 options_.mode == "deploy" ? "credit" : "advantage",
+                 options_.mode == "deploy" ? options_.credit : options_.advantage, options_.lora_layers,
                  options_.learner.lora.config.rank, options_.learner.lora.config.alpha);
     while (!shutdown_requested()) {
       bool busy = false;
@@ -146,13 +160,28 @@ class LearnerService {
     for (const learner::AdapterUpdate& u : updates_out_) {
       ++updates_;
       advantages_ += u.stats.advantage.sum();
-      if (!u.stats.applied && learner_.updates_undone() <= 5)
+      const bool warm_up = u.stats.skipped.rfind("warm-up", 0) == 0;
+      if (!u.stats.applied && !warm_up && learner_.updates_undone() <= 5)
         spdlog::warn("episode {}: update {} undone ({}); republishing the previous adapter", u.episode_id, u.version,
                      u.stats.skipped);
+      if (!u.guard.empty()) spdlog::info("episode {}: guard: {}", u.episode_id, u.guard);
+      if (diagnostics_.is_open()) write_diagnostics(u);
       msg::LoraDelta& d = delta_;
       bridge::fill_lora_delta(u.adapter, u.version, u.episode_id, u.after_step, d);
       if (deltas_.write(d)) ++published_;
     }
+  }
+
+  // One JSON line per update: the update's statistics and how far it moved the policy.
+  void write_diagnostics(const learner::AdapterUpdate& u) {
+    const auto& st = u.stats;
+    nlohmann::json j = {{"episode_id", u.episode_id}, {"version", u.version},
+                        {"after_step", u.after_step}, {"applied", st.applied},
+                        {"grad_norm", st.grad_norm}, {"clipped_fraction", st.clipped_fraction},
+                        {"approx_kl", st.approx_kl}, {"shift", learner::to_json(u.shift)}};
+    if (!st.skipped.empty()) j["skipped"] = st.skipped;
+    if (!u.guard.empty()) j["guard"] = u.guard;
+    diagnostics_ << j.dump() << "\n" << std::flush;
   }
 
   const std::vector<int32_t>& instruction_tokens(std::string_view text) {
@@ -187,6 +216,7 @@ class LearnerService {
   msg::LoraDelta delta_;
   std::vector<learner::AdapterUpdate> updates_out_;
   std::map<uint64_t, msg::EpisodeCommand> commands_by_episode_;
+  std::ofstream diagnostics_;
   dds::RejectStats bad_observations_{"observation"}, bad_actions_{"action"}, bad_progress_{"progress"};
   std::string cached_text_;
   std::vector<int32_t> cached_tokens_;
@@ -220,6 +250,23 @@ int main(int argc, char** argv) {
   app.add_option("--gamma", L.ppo.gae.gamma, "GAE discount")->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--lambda", L.ppo.gae.lambda, "GAE lambda")->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--gae-horizon", L.ppo.gae.horizon, "GAE truncation (steps)")->capture_default_str();
+  app.add_option("--mode", o.mode, "ttvla: the paper's per-episode learner; deploy: the deployment-time learner "
+                                  "(replay of the task's finished episodes, group baseline, KL penalty, guard)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"ttvla", "deploy"}));
+  auto& D = L.deploy;
+  app.add_option("--credit", o.credit, "deploy: advantage of a step, to-go (progress still to come) or episode "
+                                      "(the episode's return), each against the replay's mean")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"to-go", "episode"}));
+  app.add_option("--replay-episodes", D.replay_episodes, "deploy: finished episodes kept")->capture_default_str()->check(CLI::Range(1, 1000));
+  app.add_option("--minibatch", D.minibatch, "deploy: transitions per gradient step")->capture_default_str()->check(CLI::Range(1, 4096));
+  app.add_option("--kl-coef", D.kl_coef, "deploy: beta of the KL(adapted || base) penalty")->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--kl-max", D.kl_max, "deploy: a step that takes KL to the base beyond this (nats) is undone")->capture_default_str()->check(CLI::PositiveNumber);
+  app.add_option("--warmup-episodes", D.warmup_episodes, "deploy: episodes with the base policy that measure its return")->capture_default_str()->check(CLI::Range(0, 1000));
+  app.add_option("--guard-window", D.guard_window, "deploy: episodes in the guard's rolling window")->capture_default_str()->check(CLI::Range(1, 1000));
+  app.add_option("--guard-margin", D.guard_margin, "deploy: roll back when the window's mean progress return is this far below the base's")->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--diagnostics", o.diagnostics, "append one JSON line per update (statistics, KL to the base, entropy) to this file");
   app.add_option("--lora-layers", o.lora_layers, "adapted layers (must match the inference service)")->capture_default_str();
   app.add_option("--lora-rank", L.lora.config.rank, "LoRA rank")->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--lora-alpha", L.lora.config.alpha, "LoRA alpha")->capture_default_str();
@@ -235,6 +282,8 @@ int main(int argc, char** argv) {
     else
       L.ppo.advantage = learner::advantage_mode_from_name(o.advantage);
     L.lora.layers = policy::parse_layer_list(o.lora_layers);
+    L.mode = learner::learner_mode_from_name(o.mode);
+    D.credit = learner::credit_from_name(o.credit);
     LearnerService(o, policy::CompactVla::load(o.weights)).run();
   } catch (const std::exception& e) {
     spdlog::error("{}", e.what());

@@ -124,7 +124,16 @@ void Env::step(const Action& action) {
   for (double v : action.values)
     if (!std::isfinite(v)) throw std::invalid_argument("action has a non-finite value");
   const auto start = std::chrono::steady_clock::now();
-  physics_->apply_action(action);
+  if (task_->action_rotation_deg != 0.0) {
+    // Calib. Shift: the policy's xy command, executed in a frame turned about z.
+    const double a = task_->action_rotation_deg * M_PI / 180.0, c = std::cos(a), s = std::sin(a);
+    Action turned = action;
+    turned.values[0] = c * action.values[0] - s * action.values[1];
+    turned.values[1] = s * action.values[0] + c * action.values[1];
+    physics_->apply_action(turned);
+  } else {
+    physics_->apply_action(action);
+  }
   physics_->step_control();
   ++step_index_;
   if (setup_.reposition_step == step_index_) {

@@ -97,6 +97,7 @@ void apply_keys(const std::string& file, const std::string& where, const YAML::N
       else if (s == "noise") spec.overlay = OverlayMode::Noise;
       else fail(file, at, "expected none, texture or noise, got '" + s + "'");
     } else if (key == "overlay_alpha") spec.overlay_alpha = num();
+    else if (key == "action_rotation_deg") spec.action_rotation_deg = num();
     else fail(file, at, "unknown key '" + key + "'");
   }
 }
@@ -112,6 +113,7 @@ void validate(const std::string& file, const TaskSpec& t) {
   if (t.overlay_alpha < 0 || t.overlay_alpha > 1) fail(file, where, "overlay_alpha must be in [0, 1]");
   if (t.overlay != OverlayMode::None && t.overlay_alpha <= 0) fail(file, where, "an overlay needs overlay_alpha > 0");
   if (t.reposition_step == 0 || t.reposition_step < -1) fail(file, where, "reposition_step must be -1 or >= 1");
+  if (!(std::abs(t.action_rotation_deg) <= 180)) fail(file, where, "action_rotation_deg must be in [-180, 180]");
 }
 
 // Radius of the smallest circle about the asset's centre that holds its footprint (a box's

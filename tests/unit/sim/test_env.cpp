@@ -174,6 +174,36 @@ TEST(Env, UnknownTaskNamesTheInput) {
   }
 }
 
+// The same +x command moves the end effector along +x in training and along x turned by the
+// task's angle in calib_shift (the physics tracks the commanded target within a few mm).
+TEST(Env, CalibShiftTurnsTheCommandedTranslationAboutZ) {
+  Env& e = env();
+  const double angle_rad = suite().task("calib_shift").action_rotation_deg * M_PI / 180.0;
+  ASSERT_GT(angle_rad, 0.5);
+  Action push_x;
+  push_x.values = {0.02, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0};
+  for (const std::string task : {"training", "calib_shift"}) {
+    e.reset(task, 4);
+    const Eigen::Vector3d start = e.physics().ee_pose().translation();
+    for (int t = 0; t < 3; ++t) e.step(push_x);
+    const Eigen::Vector2d moved = (e.physics().ee_pose().translation() - start).head<2>();
+    const double heading = std::atan2(moved.y(), moved.x());
+    EXPECT_GT(moved.norm(), 0.03) << task;
+    EXPECT_NEAR(heading, task == "training" ? 0.0 : angle_rad, 0.12) << task << ": moved " << moved.transpose();
+  }
+}
+
+TEST(Env, ExpertSolvesCalibShiftEpisodes) {
+  Env& e = env();
+  for (int seed = 0; seed < 3; ++seed) {
+    e.reset("calib_shift", seed);
+    ScriptedExpert expert;
+    while (!e.done()) e.step(expert.act(e.expert_input()));
+    const SuccessCheck check = e.check_success();
+    EXPECT_TRUE(check.success) << "seed " << seed << ": " << check.reason;
+  }
+}
+
 TEST(Env, ExpertSolvesTrainingEpisodes) {
   Env& e = env();
   int successes = 0;

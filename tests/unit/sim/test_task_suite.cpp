@@ -40,9 +40,11 @@ constexpr int kSeeds = 60;
 
 }  // namespace
 
-TEST(TaskSuite, LoadsTrainingAndFifteenUnseenTasks) {
+TEST(TaskSuite, LoadsTrainingFifteenUnseenTasksAndTheControl) {
   const auto& suite = shipped_suite();
-  EXPECT_EQ(suite.tasks().size(), 16u);
+  EXPECT_EQ(suite.tasks().size(), 17u);
+  EXPECT_EQ(suite.resolve_suite("control"), std::vector<std::string>{"calib_shift"});
+  EXPECT_EQ(suite.task("calib_shift").action_rotation_deg, 55.0);
   EXPECT_EQ(suite.resolve_suite("unseen").size(), 15u);
   EXPECT_EQ(suite.resolve_suite("execution").size(), 3u);
   EXPECT_EQ(suite.resolve_suite("vision").size(), 5u);

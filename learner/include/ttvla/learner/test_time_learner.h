@@ -7,6 +7,13 @@
 // step it learned from); version 0 is the base adapter (B = 0). Per-episode reset returns the
 // adapter to version 0 with the same initial A (seeded), and zeroes the optimiser; continual mode
 // keeps both, and versions keep counting.
+//
+// Two modes. per_episode is the paper's: each update learns from the K transitions just joined
+// (adv = r_t). deploy (docs/ADAPTATION.md) keeps the same cadence, one update per K joined
+// transitions, but learns from a replay of the task's completed episodes (deployment.h) with a
+// KL(adapted || base) penalty and a guard that rolls back an adapter whose episodes do worse
+// than the base policy's; it is meant for continual episodes of one task.
+// Every update reports how far it moved the policy (PolicyShift).
 #pragma once
 
 #include <cstdint>
@@ -14,6 +21,8 @@
 #include <string>
 #include <vector>
 
+#include "ttvla/learner/deployment.h"
+#include "ttvla/learner/policy_shift.h"
 #include "ttvla/learner/ppo_update.h"
 #include "ttvla/learner/transition_buffer.h"
 #include "ttvla/learner/vla_model.h"
@@ -21,7 +30,12 @@
 
 namespace ttvla::learner {
 
+enum class LearnerMode { per_episode, deploy };
+LearnerMode learner_mode_from_name(const std::string& name);  // "ttvla", "deploy"
+
 struct TestTimeLearnerConfig {
+  LearnerMode mode = LearnerMode::per_episode;
+  DeployConfig deploy;            // LearnerMode::deploy only
   TransitionBufferConfig buffer;  // batch_size = K (8)
   PpoUpdateConfig ppo;            // eps 0.2, one epoch, AdamW lr 1e-4, clip 10
   policy::LoraTargets lora;       // must match the inference service's (fc1, fc2, head; r 32, alpha 16)
@@ -50,6 +64,8 @@ struct AdapterUpdate {
   uint64_t episode_id = 0;
   uint32_t after_step = 0;
   PpoUpdateStats stats;          // stats.applied false: the step was undone (the adapter is unchanged)
+  PolicyShift shift;             // how far this update moved the policy
+  std::string guard;             // deploy: what the guard did at this update ("" if nothing)
   policy::Safetensors adapter;   // export_adapter() after the update (always finite)
 };
 
@@ -84,8 +100,21 @@ class TestTimeLearner {
   uint32_t version() const { return version_; }
   const TransitionBufferStats& buffer_stats() const { return buffer_.stats(); }
   uint64_t updates_undone() const { return updates_undone_; }
+  // deploy: the guard's state and the episodes in the replay.
+  const DeployGuard& guard() const { return guard_; }
+  const EpisodeReplay& replay() const { return replay_; }
 
  private:
+  void per_episode_update(std::vector<AdapterUpdate>& out);
+  void deploy_update(std::vector<AdapterUpdate>& out);
+  // deploy: one update's gradient steps on replay minibatches; fills stats and shift.
+  void deploy_steps(AdapterUpdate& u);
+  // deploy: the current episode enters the replay and the guard judges it; returns what it did.
+  std::string finish_deploy_episode();
+  PolicyShift shift_of(const policy::Matrix& before, const policy::Matrix& after, const policy::Matrix& base,
+                       const Eigen::VectorXd& advantage) const;
+
+  policy::CompactVla base_;   // the base weights without an adapter: the reference of kl_to_base
   policy::CompactVla model_;
   TestTimeLearnerConfig config_;
   std::string base_model_id_;
@@ -97,6 +126,30 @@ class TestTimeLearner {
   Rng ttrl_rng_{0};  // reseeded per episode from lora_seed and the episode id
   uint32_t version_ = 0;
   uint64_t updates_undone_ = 0;
+  policy::Matrix lp_before_, lp_after_, lp_base_;
+  policy::VlaWorkspace base_ws_;
+
+  // deploy
+  EpisodeReplay replay_;
+  DeployGuard guard_;
+  ReplayEpisode current_;             // the episode being joined
+  std::vector<float> current_rows_;   // its fusion rows, flattened
+  std::vector<uint8_t> current_tokens_;
+  std::vector<double> current_logp_;
+  uint32_t horizon_ = 0, episode_updates_ = 0;
+  size_t episode_transitions_ = 0;
+  int64_t last_step_ = -1;
+  policy::Safetensors trusted_adapter_;
+  policy::CompactVlaGrad deploy_grad_;
+  std::vector<policy::ParamRef> deploy_params_;
+  std::optional<policy::AdamW> deploy_optimiser_;
+  std::vector<std::vector<float>> deploy_snapshot_;
+  policy::VlaWorkspace mb_ws_;
+  policy::Matrix mb_features_, dlogits_;
+  policy::TokenMatrix mb_tokens_;
+  policy::Vector mb_logp_;
+  Eigen::VectorXd mb_logp_old_, mb_advantage_;
+  std::vector<Transition> ready_;
 };
 
 }  // namespace ttvla::learner

@@ -35,9 +35,17 @@ class VlaPpoModel : public PpoModel {
   // Per-group log-softmax (batch x 7*256) of the last log_prob() call: the policy's action
   // distribution at those observations (TTRL samples its candidate actions from it).
   const policy::Matrix& last_log_probs() const { return ws_.log_probs; }
+  // The stored fusion row of a held observation (holds(handle) must be true).
+  auto feature_row(ObservationHandle handle) const { return features_.row(static_cast<Eigen::Index>(handle % capacity_)); }
+  // Per-group log-probabilities of the batch's observations under another model with the same
+  // fusion layout (the base weights without an adapter: the reference of the KL diagnostics).
+  void log_probs_under(const policy::CompactVla& other, const std::vector<Transition>& batch, policy::VlaWorkspace& ws,
+                       policy::Matrix& out);
   std::vector<policy::ParamRef> trainable() override;
 
  private:
+  void gather(const std::vector<Transition>& batch);  // batch_features_ and tokens_ of the batch
+
   policy::CompactVla& model_;
   size_t capacity_;
   policy::Matrix features_;  // capacity x fusion_features, row = handle % capacity

@@ -45,8 +45,9 @@ class Env {
   // Starts an episode; throws (naming the task) for unknown task ids.
   void reset(const std::string& task_id, uint64_t seed);
   void reset(const EpisodeSetup& setup);
-  // Applies one action (clamped by the physics), runs 100 physics substeps, applies the task's
-  // mid-episode events and renders the next observation.
+  // Applies one action (clamped by the physics; its xy translation turned by the task's
+  // action_rotation_deg), runs 100 physics substeps, applies the task's mid-episode events and
+  // renders the next observation.
   void step(const Action& action);
 
   int step_index() const { return step_index_; }  // actions applied so far

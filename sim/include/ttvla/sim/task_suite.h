@@ -50,6 +50,10 @@ struct TaskSpec {
 
   OverlayMode overlay = OverlayMode::None;
   double overlay_alpha = 0.0;
+
+  // Calib. Shift: the cell executes the commanded xy translation rotated by this angle about the
+  // world z axis (a miscalibrated camera-to-arm transform); 0 = as commanded.
+  double action_rotation_deg = 0.0;
 };
 
 struct PlacedAsset {

@@ -1,0 +1,105 @@
+// The deployment learner's replay, advantages and guard (see deployment.h).
+#include "ttvla/learner/deployment.h"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+#include <cstdio>
+#include <numeric>
+#include <stdexcept>
+
+namespace ttvla::learner {
+
+Credit credit_from_name(const std::string& name) {
+  if (name == "episode") return Credit::episode;
+  if (name == "to-go") return Credit::to_go;
+  throw std::invalid_argument("credit '" + name + "': not one of episode, to-go");
+}
+
+void EpisodeReplay::add(ReplayEpisode episode) {
+  assert(episode.progress.size() == episode.steps() + 1);
+  if (episode.steps() == 0) return;
+  transitions_ += episode.steps();
+  episodes_.push_back(std::move(episode));
+  while (episodes_.size() > std::max<size_t>(1, config_.replay_episodes)) {
+    transitions_ -= episodes_.front().steps();
+    episodes_.pop_front();
+  }
+  recompute_advantages();
+}
+
+void EpisodeReplay::recompute_advantages() {
+  // to-go: G_t = p_T - p_t against the mean G_t of the replay's episodes that reached step t;
+  // episode: G_0 against the mean G_0. One spread over all of them scales the advantages.
+  size_t longest = 0;
+  for (const auto& e : episodes_) longest = std::max(longest, e.steps());
+  std::vector<double> sum(longest, 0.0);
+  std::vector<int> count(longest, 0);
+  auto to_go = [this](const ReplayEpisode& e, size_t t) {
+    return e.progress.back() - e.progress[config_.credit == Credit::to_go ? t : 0];
+  };
+  for (const auto& e : episodes_)
+    for (size_t t = 0; t < e.steps(); ++t) sum[t] += to_go(e, t), ++count[t];
+  double sq = 0.0;
+  size_t n = 0;
+  for (auto& e : episodes_) {
+    e.advantage.resize(static_cast<Eigen::Index>(e.steps()));
+    for (size_t t = 0; t < e.steps(); ++t) {
+      const double centred = to_go(e, t) - sum[t] / count[t];
+      e.advantage[static_cast<Eigen::Index>(t)] = centred;
+      sq += centred * centred, ++n;
+    }
+  }
+  const double spread = std::max(config_.advantage_std_floor, n ? std::sqrt(sq / static_cast<double>(n)) : 0.0);
+  for (auto& e : episodes_) e.advantage /= spread;
+}
+
+void EpisodeReplay::sample(size_t n, Rng& rng, policy::Matrix& features, policy::TokenMatrix& tokens,
+                           Eigen::VectorXd& logp_old, Eigen::VectorXd& advantage) const {
+  assert(!empty());
+  const Eigen::Index rows = static_cast<Eigen::Index>(n);
+  features.resize(rows, episodes_.front().features.cols());
+  tokens.resize(rows, episodes_.front().tokens.cols());
+  logp_old.resize(rows);
+  advantage.resize(rows);
+  for (Eigen::Index i = 0; i < rows; ++i) {
+    size_t k = rng.below(static_cast<uint32_t>(transitions_));
+    size_t e = 0;
+    while (k >= episodes_[e].steps()) k -= episodes_[e++].steps();
+    const ReplayEpisode& ep = episodes_[e];
+    const Eigen::Index r = static_cast<Eigen::Index>(k);
+    features.row(i) = ep.features.row(r);
+    tokens.row(i) = ep.tokens.row(r);
+    logp_old[i] = ep.logp_old[r];
+    advantage[i] = ep.advantage[r];
+  }
+}
+
+double DeployGuard::window_mean() const {
+  return window_.empty() ? 0.0 : std::accumulate(window_.begin(), window_.end(), 0.0) / static_cast<double>(window_.size());
+}
+
+DeployGuard::Decision DeployGuard::after_episode(double progress_return) {
+  if (episodes_ < config_.warmup_episodes) {
+    ++episodes_;
+    base_sum_ += progress_return;
+    return Decision::warm_up;
+  }
+  ++episodes_;
+  window_.push_back(progress_return);
+  if (static_cast<int>(window_.size()) > config_.guard_window) window_.pop_front();
+  if (static_cast<int>(window_.size()) < config_.guard_window) return Decision::keep;
+  const double mean = window_mean(), base = base_mean();
+  if (mean < base - config_.guard_margin) {
+    char why[160];
+    std::snprintf(why, sizeof why, "the last %d episodes' mean progress return %.3f is below the base policy's %.3f by more than %.3f",
+                  config_.guard_window, mean, base, config_.guard_margin);
+    reason_ = why;
+    ++rollbacks_;
+    window_.clear();  // the restored adapter gets a window of its own before it can be judged
+    return Decision::roll_back;
+  }
+  return mean >= base ? Decision::trust : Decision::keep;
+}
+
+}  // namespace ttvla::learner
