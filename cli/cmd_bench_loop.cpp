@@ -1,5 +1,8 @@
 // `ttvla bench loop`: the TT-VLA loop's speed, in one run.
 //   learner_update_ms_p50         one PPO update on the LoRA adapter (K = 8 transitions)
+//   deploy_update_ms_p50          one update of the deployment learner (--mode deploy: a minibatch
+//                                 of 64 replayed transitions with the KL penalty), fed the same
+//                                 episodes beside TT-VLA's learner (it does not act)
 //   reward_ms_p50                 the progress estimator per 640x480 frame (learned: resize, trunk
 //                                 and head; oracle_reward_ms_p50: staged progress from sim state)
 //   loop_steps_per_s_inprocess    Env + Actor + estimator + TestTimeLearner in this process, no DDS
@@ -44,12 +47,16 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
   const policy::CompactVla base = policy::CompactVla::load(weights);
   policy::Actor actor(base, {});
   learner::TestTimeLearner learner(base, {});
+  learner::TestTimeLearnerConfig deploy_config;
+  deploy_config.mode = learner::LearnerMode::deploy;
+  deploy_config.deploy.warmup_episodes = 0;  // learning from the second episode on
+  learner::TestTimeLearner deploy(base, deploy_config);
   const progress::ProgressNet progress_net = progress::ProgressNet::load(progress_weights);
   progress::ProgressEstimator estimator(progress_net);
   sim::Env env(catalog, suite);
   const int horizon = sim::kDefaultHorizonSteps;
 
-  std::vector<double> update_ms, reward_ms, oracle_ms, episode_s;
+  std::vector<double> update_ms, deploy_ms, reward_ms, oracle_ms, episode_s;
   int calls = 0;
   std::vector<learner::AdapterUpdate> updates;
   for (int e = 0; e < episodes; ++e) {
@@ -57,6 +64,7 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
     env.reset("training", static_cast<uint64_t>(e));
     actor.start_episode(static_cast<uint64_t>(e));
     learner.begin_episode(static_cast<uint64_t>(e) + 1, horizon, false);
+    deploy.begin_episode(static_cast<uint64_t>(e) + 1, horizon, /*continual=*/e > 0);
     const std::vector<int32_t> instruction = base.tokenizer.encode(env.instruction());
     estimator.reset(env.instruction());
     calls = 0;
@@ -72,6 +80,8 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
       ++calls;
       learner.add_observation(e + 1, t, in);
       learner.add_progress({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t), p});
+      deploy.add_observation(e + 1, t, in);
+      deploy.add_progress({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t), p});
       const auto u0 = Clock::now();
       updates.clear();
       learner.update(updates);
@@ -79,11 +89,17 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
         update_ms.push_back(ms_between(u0, Clock::now()));
         actor.set_adapter(updates.back().adapter, "in-process update");
       }
+      const auto d0 = Clock::now();
+      updates.clear();
+      deploy.update(updates);
+      if (!updates.empty() && updates.back().stats.applied) deploy_ms.push_back(ms_between(d0, Clock::now()));
       if (t == horizon) break;
       const policy::ActResult a = actor.act(env.rgb().data(), env.width(), env.height(), proprio.data(),
                                             env.instruction(), t);
       learner.add_action({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t),
                           std::vector<uint8_t>(a.tokens.begin(), a.tokens.end()), a.logp, learner.version()});
+      deploy.add_action({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t),
+                         std::vector<uint8_t>(a.tokens.begin(), a.tokens.end()), a.logp, learner.version()});
       sim::Action action;
       for (int d = 0; d < sim::kActionDims; ++d) action.values[d] = a.action[d];
       env.step(action);
@@ -98,6 +114,11 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
   j["progress_model_id"] = progress_net.model_id();
   j["learner_update_ms_p50"] = percentile(update_ms, 0.5);
   j["learner_update_ms_p90"] = percentile(update_ms, 0.9);
+  if (!deploy_ms.empty()) {  // none with a single episode: its first has nothing to replay
+    j["deploy_update_ms_p50"] = percentile(deploy_ms, 0.5);
+    j["deploy_update_ms_p90"] = percentile(deploy_ms, 0.9);
+    j["deploy_per_ttvla_update"] = j["deploy_update_ms_p50"].get<double>() / j["learner_update_ms_p50"].get<double>();
+  }
   j["reward_ms_p50"] = percentile(reward_ms, 0.5);
   j["reward_ms_p90"] = percentile(reward_ms, 0.9);
   j["oracle_reward_ms_p50"] = percentile(oracle_ms, 0.5);
@@ -138,7 +159,7 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
     j["secure_per_plain"] = j["loop_steps_per_s_secure"].get<double>() / j["loop_steps_per_s_distributed"].get<double>();
     std::filesystem::remove_all(security_dir);
   }
-  j["targets"] = {{"learner_update_ms_p50", 10.0}, {"reward_ms_p50", 10.0}, {"loop_steps_per_s_distributed", 50.0},
+  j["targets"] = {{"learner_update_ms_p50", 10.0}, {"deploy_update_ms_p50", 10.0}, {"reward_ms_p50", 10.0}, {"loop_steps_per_s_distributed", 50.0},
                   {"distributed_per_inprocess", 0.8}, {"estimator_calls_per_episode", horizon}};
   std::printf("%s\n", j.dump(2).c_str());
   if (!json_path.empty()) std::ofstream(json_path) << j.dump(2) << "\n";

@@ -72,13 +72,14 @@ struct EvalOptions {
     int epochs = 1;
     std::string credit = "to-go";
     int replay_episodes = 16, minibatch = 64, warmup_episodes = 8, guard_window = 12;
-    double kl_coef = 0.05, kl_max = 3.0, guard_margin = 0.1;
+    double kl_coef = 0.05, kl_max = 3.0, guard_margin = 0.1, guard_z = 2.5;
     // As ttvla-learner arguments; also what the workers of --workers pass on.
     std::vector<std::string> learner_args() const {
       return {"--lr", exact(lr), "--epochs", std::to_string(epochs), "--credit", credit,
               "--replay-episodes", std::to_string(replay_episodes), "--minibatch", std::to_string(minibatch),
               "--warmup-episodes", std::to_string(warmup_episodes), "--guard-window", std::to_string(guard_window),
-              "--kl-coef", exact(kl_coef), "--kl-max", exact(kl_max), "--guard-margin", exact(guard_margin)};
+              "--kl-coef", exact(kl_coef), "--kl-max", exact(kl_max), "--guard-margin", exact(guard_margin),
+              "--guard-z", exact(guard_z)};
     }
   } deploy;
   bool resume = false;
@@ -183,7 +184,7 @@ std::vector<std::string> split(const std::string& s, char sep) {
 void finish_report(const EvalOptions& o, const sim::TaskSuite& suite, const std::vector<std::string>& tasks,
                    const std::vector<std::string>& arms, const std::vector<EpisodeRecord>& records) {
   TaskGroups groups;
-  for (const char* group : {"execution", "vision", "semantics", "training"})
+  for (const char* group : {"execution", "vision", "semantics", "training", "control"})
     groups.emplace_back(group, suite.resolve_suite(group));
   write_eval_report(o.out, report_header(o), tasks, arms, records, groups, o.update_interval);
   print_table(tasks, arms, records);
@@ -733,6 +734,7 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--deploy-guard-window", D.guard_window, "--arms deploy: the guard's rolling window (episodes)")->check(CLI::Range(1, 1000))->capture_default_str();
   cmd->add_option("--deploy-kl-coef", D.kl_coef, "--arms deploy: beta of the KL-to-base penalty")->check(CLI::NonNegativeNumber)->capture_default_str();
   cmd->add_option("--deploy-kl-max", D.kl_max, "--arms deploy: bound on KL to the base per step (nats)")->check(CLI::PositiveNumber)->capture_default_str();
+  cmd->add_option("--deploy-guard-z", D.guard_z, "--arms deploy: the rollback margin in standard errors of the difference, where larger than --deploy-guard-margin")->check(CLI::NonNegativeNumber)->capture_default_str();
   cmd->add_option("--deploy-guard-margin", D.guard_margin, "--arms deploy: roll back below the base's mean progress return by this much")->check(CLI::NonNegativeNumber)->capture_default_str();
   cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();

@@ -18,6 +18,7 @@ namespace {
 struct ArmStats {
   int episodes = 0, successes = 0;
   std::map<uint64_t, int> by_seed;  // seed -> success (the pairing key)
+  std::map<uint64_t, double> final_kl;  // seed -> kl_to_base after the episode's last update (learning arms)
   double rate() const { return episodes ? double(successes) / episodes : 0.0; }
 };
 
@@ -43,6 +44,58 @@ nlohmann::json compare(const std::vector<int>& first, const std::vector<int>& se
                       {"mcnemar_p", stats::mcnemar_exact_p(d.only_first, d.only_second)}};
   j["relative_gain"] = base > 0 ? nlohmann::json(d.mean / base) : nlohmann::json(nullptr);
   return j;
+}
+
+// Pairs of two arms on the later half of the seeds both ran (the learning arms' second half).
+void append_second_half(const ArmStats& a, const ArmStats& b, std::vector<int>& first, std::vector<int>& second) {
+  std::vector<std::pair<int, int>> pairs;
+  for (const auto& [seed, s] : a.by_seed)
+    if (auto it = b.by_seed.find(seed); it != b.by_seed.end()) pairs.emplace_back(s, it->second);
+  for (size_t i = pairs.size() / 2; i < pairs.size(); ++i) first.push_back(pairs[i].first), second.push_back(pairs[i].second);
+}
+
+// Success per block of kBlockEpisodes in seed order (the order a learning arm ran them in).
+constexpr int kBlockEpisodes = 20;
+nlohmann::json learning_curve(const ArmStats& s) {
+  nlohmann::json blocks = nlohmann::json::array();
+  int n = 0, k = 0;
+  uint64_t first_seed = 0;
+  for (const auto& [seed, ok] : s.by_seed) {
+    if (n == 0) first_seed = seed;
+    ++n, k += ok;
+    if (n == kBlockEpisodes) {
+      const auto [lo, hi] = stats::wilson_interval(k, n);
+      blocks.push_back({{"first_seed", first_seed}, {"episodes", n}, {"successes", k}, {"ci95", {lo, hi}}});
+      n = 0, k = 0;
+    }
+  }
+  if (n > 0) {
+    const auto [lo, hi] = stats::wilson_interval(k, n);
+    blocks.push_back({{"first_seed", first_seed}, {"episodes", n}, {"successes", k}, {"ci95", {lo, hi}}});
+  }
+  return blocks;
+}
+
+// Episodes binned by how far the adapter had moved the policy at their end (kl_to_base of the
+// last update, nats), with the success rate of each bin.
+nlohmann::json kl_bins(const ArmStats& s) {
+  const double edges[] = {0.0, 0.01, 0.1, 1.0, INFINITY};
+  nlohmann::json bins = nlohmann::json::array();
+  for (size_t b = 0; b + 1 < std::size(edges); ++b) {
+    int n = 0, k = 0;
+    for (const auto& [seed, kl] : s.final_kl)
+      if (kl >= edges[b] && kl < edges[b + 1]) ++n, k += s.by_seed.at(seed);
+    if (n == 0) continue;
+    const auto [lo, hi] = stats::wilson_interval(k, n);
+    bins.push_back({{"kl_from", edges[b]}, {"kl_to", std::isinf(edges[b + 1]) ? nlohmann::json(nullptr) : nlohmann::json(edges[b + 1])},
+                    {"episodes", n}, {"successes", k}, {"ci95", {lo, hi}}});
+  }
+  return bins;
+}
+
+const int* colours_of(size_t k) {
+  static const int colours[4][3] = {{40, 90, 200}, {220, 80, 30}, {40, 160, 60}, {120, 60, 160}};
+  return colours[k % 4];
 }
 
 std::string percent(double v) {
@@ -107,6 +160,8 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
     ++s.episodes;
     s.successes += r.success;
     s.by_seed[r.seed] = r.success;
+    if (!r.updates.empty() && r.updates.back().contains("shift"))
+      s.final_kl[r.seed] = r.updates.back()["shift"].value("kl_to_base", 0.0);
     not_finished += !r.finished;
   }
   nlohmann::json j = header;
@@ -145,7 +200,33 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
     nlohmann::json pooled = compare(pooled_first, pooled_second);
     pooled["task"] = "pooled", pooled["first"] = arms[0], pooled["second"] = arms[k];
     j["comparisons"].push_back(pooled);
+    // The same on each task's later half of the seeds: where a learner that carries its adapter
+    // over should show what it learned.
+    std::vector<int> late_first, late_second;
+    for (const auto& task : tasks) {
+      auto a = by.find({task, arms[0]}), b = by.find({task, arms[k]});
+      if (a == by.end() || b == by.end()) continue;
+      std::vector<int> first, second;
+      append_second_half(a->second, b->second, first, second);
+      nlohmann::json c = compare(first, second);
+      c["task"] = task, c["first"] = arms[0], c["second"] = arms[k];
+      j["comparisons_second_half"].push_back(c);
+      late_first.insert(late_first.end(), first.begin(), first.end());
+      late_second.insert(late_second.end(), second.begin(), second.end());
+    }
+    nlohmann::json late = compare(late_first, late_second);
+    late["task"] = "pooled", late["first"] = arms[0], late["second"] = arms[k];
+    j["comparisons_second_half"].push_back(late);
   }
+  j["learning_curves"] = nlohmann::json::array();
+  for (const auto& task : tasks)
+    for (const auto& arm : arms)
+      if (auto it = by.find({task, arm}); it != by.end()) {
+        nlohmann::json c = {{"task", task}, {"arm", arm}, {"block_episodes", kBlockEpisodes},
+                            {"blocks", learning_curve(it->second)}};
+        if (!it->second.final_kl.empty()) c["success_by_final_kl_to_base"] = kl_bins(it->second);
+        j["learning_curves"].push_back(c);
+      }
   j["episodes_not_finished"] = not_finished;
   const std::string path = dir + "/results.json";
   std::ofstream(path + ".tmp") << j.dump(2) << "\n";
@@ -199,6 +280,43 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
          << "), McNemar exact p = " << c["mcnemar_p"].get<double>() << " (" << c["only_first"] << " pairs only "
          << c["first"].get<std::string>() << ", " << c["only_second"] << " only " << c["second"].get<std::string>()
          << ").\n";
+
+  md << "\n## Learning curves: success per block of " << kBlockEpisodes << " episodes in seed order (%)\n\n";
+  for (const auto& c : j["learning_curves"]) {
+    md << "- " << c["task"].get<std::string>() << ", " << c["arm"].get<std::string>() << ":";
+    for (const auto& b : c["blocks"])
+      md << " " << percent(b["successes"].get<double>() / b["episodes"].get<double>());
+    md << "\n";
+  }
+  if (j.contains("comparisons_second_half"))
+    for (const auto& c : j["comparisons_second_half"])
+      if (c["task"] == "pooled")
+        md << "\nSecond half of the seeds, " << c["second"].get<std::string>() << " against " << c["first"].get<std::string>()
+           << ": delta " << percent(c["delta"].get<double>()) << " points (95% CI " << percent(c["delta_ci95"][0].get<double>())
+           << " to " << percent(c["delta_ci95"][1].get<double>()) << "), McNemar exact p = " << c["mcnemar_p"].get<double>()
+           << " (" << c["pairs"] << " pairs).\n";
+
+  // kl.png: how far each learning arm's adapter had moved the policy, per update (x = the
+  // update's step in its episode, y = kl_to_base), the mean over episodes.
+  LinePlot kl;
+  kl.title = "KL(adapted || base) after each update, mean over episodes (nats)";
+  kl.x_label = "step of the episode";
+  kl.y_label = "kl_to_base";
+  for (size_t k = 0; k < arms.size(); ++k) {
+    std::map<int, std::pair<double, int>> at_step;
+    for (const auto& r : records)
+      if (r.arm == arms[k])
+        for (const auto& u : r.updates)
+          if (u.contains("shift")) {
+            auto& [sum, n] = at_step[u.value("after_step", 0)];
+            sum += u["shift"].value("kl_to_base", 0.0), ++n;
+          }
+    if (at_step.empty()) continue;
+    PlotSeries sr{arms[k], {}, {}, colours_of(k)[0], colours_of(k)[1], colours_of(k)[2], true, true};
+    for (const auto& [step, sn] : at_step) sr.x.push_back(step), sr.y.push_back(sn.first / sn.second);
+    kl.series.push_back(sr);
+  }
+  if (!kl.series.empty()) kl.save(dir + "/kl.png");
 
   // success.png: one series per arm over the tasks (x = task index), with interval whiskers as
   // separate two-point series.

@@ -82,7 +82,7 @@ double DeployGuard::window_mean() const {
 DeployGuard::Decision DeployGuard::after_episode(double progress_return) {
   if (episodes_ < config_.warmup_episodes) {
     ++episodes_;
-    base_sum_ += progress_return;
+    base_sum_ += progress_return, base_sq_ += progress_return * progress_return;
     return Decision::warm_up;
   }
   ++episodes_;
@@ -90,10 +90,20 @@ DeployGuard::Decision DeployGuard::after_episode(double progress_return) {
   if (static_cast<int>(window_.size()) > config_.guard_window) window_.pop_front();
   if (static_cast<int>(window_.size()) < config_.guard_window) return Decision::keep;
   const double mean = window_mean(), base = base_mean();
-  if (mean < base - config_.guard_margin) {
-    char why[160];
-    std::snprintf(why, sizeof why, "the last %d episodes' mean progress return %.3f is below the base policy's %.3f by more than %.3f",
-                  config_.guard_window, mean, base, config_.guard_margin);
+  // Standard error of (window mean - base mean) from the two samples' variances.
+  const int nb = std::max(1, config_.warmup_episodes);
+  const double base_var = nb > 1 ? std::max(0.0, (base_sq_ - nb * base * base) / (nb - 1)) : 0.0;
+  double window_var = 0;
+  for (double r : window_) window_var += (r - mean) * (r - mean);
+  const double nw = static_cast<double>(window_.size());
+  window_var = nw > 1 ? window_var / (nw - 1) : 0.0;
+  const double se = std::sqrt(base_var / nb + window_var / nw);
+  const double margin = std::max(config_.guard_margin, config_.guard_z * se);
+  if (mean < base - margin) {
+    char why[200];
+    std::snprintf(why, sizeof why,
+                  "the last %d episodes' mean progress return %.3f is below the base policy's %.3f by more than %.3f "
+                  "(%.1f standard errors)", config_.guard_window, mean, base, margin, (base - mean) / std::max(se, 1e-12));
     reason_ = why;
     ++rollbacks_;
     window_.clear();  // the restored adapter gets a window of its own before it can be judged

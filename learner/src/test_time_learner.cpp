@@ -224,8 +224,9 @@ void TestTimeLearner::deploy_steps(AdapterUpdate& u) {
     return;
   }
   const DeployConfig& d = config_.deploy;
-  // Draws depend on (seed, episode, version) only: lockstep runs repeat exactly.
-  Rng rng(config_.lora_seed ^ (u.episode_id * 0x9e3779b97f4a7c15ULL) ^ (uint64_t{u.version} << 32), 0xd3e);
+  // Draws depend on the seed and the version (counted from the task's first episode) only, not on
+  // episode ids, which differ from run to run: lockstep runs repeat exactly.
+  Rng rng(config_.lora_seed ^ (uint64_t{u.version} * 0x9e3779b97f4a7c15ULL), 0xd3e);
   for (int epoch = 0; epoch < config_.ppo.epochs; ++epoch) {
     replay_.sample(d.minibatch, rng, mb_features_, mb_tokens_, mb_logp_old_, mb_advantage_);
     for (size_t i = 0; i < deploy_params_.size(); ++i)

@@ -265,6 +265,7 @@ int main(int argc, char** argv) {
   app.add_option("--kl-max", D.kl_max, "deploy: a step that takes KL to the base beyond this (nats) is undone")->capture_default_str()->check(CLI::PositiveNumber);
   app.add_option("--warmup-episodes", D.warmup_episodes, "deploy: episodes with the base policy that measure its return")->capture_default_str()->check(CLI::Range(0, 1000));
   app.add_option("--guard-window", D.guard_window, "deploy: episodes in the guard's rolling window")->capture_default_str()->check(CLI::Range(1, 1000));
+  app.add_option("--guard-z", D.guard_z, "deploy: the rollback margin in standard errors of the difference of the two means, where larger than --guard-margin")->capture_default_str()->check(CLI::NonNegativeNumber);
   app.add_option("--guard-margin", D.guard_margin, "deploy: roll back when the window's mean progress return is this far below the base's")->capture_default_str()->check(CLI::NonNegativeNumber);
   app.add_option("--diagnostics", o.diagnostics, "append one JSON line per update (statistics, KL to the base, entropy) to this file");
   app.add_option("--lora-layers", o.lora_layers, "adapted layers (must match the inference service)")->capture_default_str();

@@ -145,6 +145,62 @@ TEST(Eval, ArmsAreComparedPairedAndResumeSkipsWhatIsOnRecord) {
   EXPECT_TRUE(std::filesystem::exists(out + "/progress.png"));
 }
 
+// The deploy arm through DDS: its episodes of a task are continual (versions count on across
+// them), the first runs the base policy (the guard's warm-up), the later ones learn from the
+// replay, every update is on record with how far it moved the policy, and a second run of the
+// same command repeats every figure (lockstep is deterministic per seed).
+TEST(Eval, TheDeployArmCarriesItsAdapterAcrossEpisodesAndRecordsEachUpdate) {
+  const std::string root = ::testing::TempDir() + "ttvla-eval-deploy-" + std::to_string(getpid());
+  setenv("TTVLA_PARTITION", ("eval-deploy-test-" + std::to_string(getpid())).c_str(), 1);
+  std::vector<std::vector<nlohmann::json>> runs;
+  for (const std::string run : {"a", "b"}) {
+    const std::string out = root + "-" + run;
+    std::filesystem::remove_all(out);
+    const std::string cmd = std::string(TTVLA_BINARY_DIR) +
+                            "/bin/ttvla eval --policy vla --arms deploy --suite calib_shift --horizon 24 --trials 3 "
+                            "--seed 100000000 --estimator oracle --deploy-warmup-episodes 1 --deploy-replay-episodes 2 --out " +
+                            out + " > " + out + ".log 2>&1";
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << "see " << out << ".log";
+    std::ifstream in(out + "/episodes.jsonl");
+    std::vector<nlohmann::json> records;
+    for (std::string line; std::getline(in, line);) records.push_back(nlohmann::json::parse(line));
+    ASSERT_EQ(records.size(), 3u);
+    uint32_t version = 0;
+    for (size_t e = 0; e < records.size(); ++e) {
+      const auto& updates = records[e]["updates"];
+      ASSERT_EQ(updates.size(), 3u) << "one per K = 8 of 24 steps: " << records[e].dump();
+      for (const auto& u : updates) {
+        EXPECT_EQ(u["version"].get<uint32_t>(), ++version) << "continual: versions count on";
+        EXPECT_EQ(u["episode_id"], records[e]["episode_id"]);
+        for (const char* key : {"kl_to_base", "kl_step", "adapter_norm", "entropy", "advantage_std"})
+          EXPECT_TRUE(u["shift"].contains(key)) << key;
+      }
+      if (e == 0) {
+        EXPECT_FALSE(updates[0]["applied"].get<bool>());
+        EXPECT_NE(updates[0]["skipped"].get<std::string>().find("warm-up"), std::string::npos);
+        EXPECT_NE(updates[2]["guard"].get<std::string>().find("warm-up episode"), std::string::npos);
+      } else {
+        EXPECT_TRUE(updates[0]["applied"].get<bool>()) << updates[0].dump();
+      }
+    }
+    EXPECT_GT(records[2]["updates"][2]["shift"]["kl_to_base"].get<double>(), 0.0);
+    EXPECT_GT(records[2]["updates"][2]["shift"]["adapter_norm"].get<double>(),
+              records[1]["updates"][0]["shift"]["adapter_norm"].get<double>());
+    std::ifstream results(out + "/results.json");
+    const nlohmann::json j = nlohmann::json::parse(results);
+    ASSERT_EQ(j["learning_curves"].size(), 1u);
+    EXPECT_EQ(j["learning_curves"][0]["blocks"][0]["episodes"], 3);
+    EXPECT_TRUE(std::filesystem::exists(out + "/kl.png"));
+    runs.push_back(std::move(records));
+  }
+  for (size_t e = 0; e < 3; ++e) {
+    EXPECT_EQ(runs[0][e]["success"], runs[1][e]["success"]) << e;
+    EXPECT_EQ(runs[0][e]["progress"], runs[1][e]["progress"]) << e;
+    for (size_t k = 0; k < 3; ++k)
+      EXPECT_EQ(runs[0][e]["updates"][k]["shift"], runs[1][e]["updates"][k]["shift"]) << e << " " << k;
+  }
+}
+
 // --workers: two worker groups (each its own sim and policy on a DDS domain of its own) share the
 // episodes; the merged results hold every seed once, and each worker ran its half.
 TEST(Eval, WorkersShareTheEpisodesAndTheirResultsAreMerged) {

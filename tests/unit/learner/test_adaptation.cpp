@@ -189,7 +189,7 @@ TEST(EpisodeReplay, AdvantagesCompareEachStepWithTheReplaysMean) {
 
 TEST(DeployGuard, MeasuresTheBaseThenTrustsGoodWindowsAndRollsBackBadOnes) {
   DeployConfig c;
-  c.warmup_episodes = 2, c.guard_window = 3, c.guard_margin = 0.1;
+  c.warmup_episodes = 2, c.guard_window = 3, c.guard_margin = 0.1, c.guard_z = 0;  // the margin alone
   DeployGuard g(c);
   using D = DeployGuard::Decision;
   EXPECT_EQ(g.after_episode(0.5), D::warm_up);
@@ -204,6 +204,13 @@ TEST(DeployGuard, MeasuresTheBaseThenTrustsGoodWindowsAndRollsBackBadOnes) {
   EXPECT_EQ(g.rollbacks(), 1);
   EXPECT_NE(g.reason().find("below the base policy's 0.400"), std::string::npos) << g.reason();
   EXPECT_EQ(g.after_episode(0.0), D::keep);      // the window starts again after a rollback
+
+  // With the standard-error rule, the same window is within chance of the noisy base: kept.
+  c.guard_z = 2.5;
+  DeployGuard noisy(c);
+  for (double r : {0.5, 0.3, 0.5, 0.4, 0.6, 0.0}) noisy.after_episode(r);
+  EXPECT_EQ(noisy.after_episode(0.0), D::keep);
+  EXPECT_EQ(noisy.rollbacks(), 0);
 }
 
 namespace {

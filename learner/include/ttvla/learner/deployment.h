@@ -35,12 +35,15 @@ struct DeployConfig {
   double kl_coef = 0.05;        // beta of the beta * KL(adapted || base) penalty per gradient step
   // Guard. The first warmup_episodes of a task run with the base policy and measure its mean
   // return; then a rolling window of guard_window returns is compared with it: at or above, the
-  // adapter now is trusted; below by more than guard_margin, the learner rolls back to the last
-  // trusted adapter (the base if none). A step that takes KL(adapted || base) on its minibatch
-  // above kl_max nats is undone.
+  // adapter now is trusted; below by more than max(guard_margin, guard_z standard errors of the
+  // difference of the two means), the learner rolls back to the last trusted adapter (the base if
+  // none). Episode returns are noisy (a success is worth about 0.6 more than a failure), so a
+  // bare margin would roll back on chance alone. A step that takes KL(adapted || base) on its
+  // minibatch above kl_max nats is undone.
   int warmup_episodes = 8;
   int guard_window = 12;
   double guard_margin = 0.1;
+  double guard_z = 2.5;
   double kl_max = 3.0;
 };
 
@@ -99,7 +102,7 @@ class DeployGuard {
  private:
   DeployConfig config_;
   int episodes_ = 0, rollbacks_ = 0;
-  double base_sum_ = 0;
+  double base_sum_ = 0, base_sq_ = 0;
   std::deque<double> window_;
   std::string reason_;
 };
