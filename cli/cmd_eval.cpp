@@ -721,7 +721,8 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--advantage", o.advantage,
                   "--arms ttvla: the learner's advantage, progress (r_t), centered (r_t minus the update's mean), "
                   "gae, or random-sign (+-r_t, a control); ttrl: the TTRL baseline instead of TT-VLA (majority-vote "
-                  "pseudo-labels; use --update-interval 1)")
+                  "pseudo-labels; use --update-interval 1); entropy: the Tent-style baseline (minimise the action "
+                  "entropy at each batch's observations)")
       ->check(CLI::IsMember(learner::advantage_option_names()))->capture_default_str();
   auto& D = o.deploy;
   cmd->add_option("--deploy-lr", D.lr, "--arms deploy: the learner's AdamW learning rate")->check(CLI::PositiveNumber)->capture_default_str();

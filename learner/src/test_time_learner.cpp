@@ -39,9 +39,12 @@ TestTimeLearner::TestTimeLearner(policy::CompactVla base, const TestTimeLearnerC
       guard_(config.deploy) {
   if (config.ttrl_candidates < 0 || (config.ttrl_candidates > 0 && config.ppo.advantage != AdvantageMode::progress))
     throw std::invalid_argument("test-time learner: TTRL needs ttrl_candidates >= 1 and the plain reward advantage");
+  if (config.entropy_minimisation && config.ttrl_candidates > 0)
+    throw std::invalid_argument("test-time learner: entropy minimisation and TTRL are two baselines, not one");
   const DeployConfig& d = config.deploy;
   if (config.mode == LearnerMode::deploy) {
-    if (config.ttrl_candidates > 0) throw std::invalid_argument("test-time learner: TTRL is a per-episode mode");
+    if (config.ttrl_candidates > 0 || config.entropy_minimisation)
+      throw std::invalid_argument("test-time learner: TTRL and entropy minimisation are per-episode modes");
     if (d.replay_episodes < 1 || d.minibatch < 1 || d.guard_window < 1 || d.warmup_episodes < 0 ||
         !(d.kl_coef >= 0) || !(d.kl_max > 0) || !(d.advantage_std_floor > 0) || !(d.guard_margin >= 0))
       throw std::invalid_argument(
@@ -62,6 +65,7 @@ std::vector<std::string> advantage_option_names() {
   std::vector<std::string> names;
   for (const auto& [name, mode] : advantage_modes()) names.push_back(name);
   names.push_back("ttrl");
+  names.push_back("entropy");
   return names;
 }
 
@@ -127,7 +131,9 @@ void TestTimeLearner::per_episode_update(std::vector<AdapterUpdate>& out) {
     AdapterUpdate u;
     ppo_model_.log_prob(batch_);
     lp_before_ = ppo_model_.last_log_probs();
-    if (config_.ttrl_candidates > 0) {
+    if (config_.entropy_minimisation) {
+      entropy_step(u);
+    } else if (config_.ttrl_candidates > 0) {
       candidates_ = ttrl_candidates(batch_, lp_before_, config_.ttrl_candidates, ttrl_rng_);
       u.stats = updater_.update(candidates_);
     } else {
@@ -262,18 +268,11 @@ void TestTimeLearner::deploy_steps(AdapterUpdate& u) {
           dlogits_.row(i).segment(g * bins, bins).array() += beta * lp.exp() * (diff - kl);
         }
     }
-    deploy_grad_.set_zero();
-    model_.backward_logits(dlogits_, mb_ws_, deploy_grad_, /*train_base=*/false);
-    bool finite = true;
-    for (const auto& p : deploy_params_)
-      for (size_t i = 0; i < p.size && finite; ++i) finite = std::isfinite(p.grad[i]);
-    if (!finite) {
+    const float norm = step_on_dlogits();
+    if (std::isnan(norm)) {
       undo("non-finite gradient");
       break;
     }
-    const float norm = policy::clip_grad_norm(
-        deploy_params_, config_.ppo.max_grad_norm > 0 ? config_.ppo.max_grad_norm : std::numeric_limits<float>::infinity());
-    deploy_optimiser_->step();
     model_.forward_features(mb_features_, mb_ws_);
     lp_after_ = mb_ws_.log_probs;
     const double kl_to_base = mean_grouped_kl(lp_after_, lp_base_);
@@ -302,6 +301,51 @@ void TestTimeLearner::deploy_steps(AdapterUpdate& u) {
   st.applied = st.epochs > 0 && st.skipped.empty();
   if (st.epochs > 0 && !st.skipped.empty()) st.applied = true;  // earlier epochs stand
   if (st.epochs == 0) u.shift.adapter_norm = adapter_norm(model_);
+}
+
+float TestTimeLearner::step_on_dlogits() {
+  deploy_grad_.set_zero();
+  model_.backward_logits(dlogits_, mb_ws_, deploy_grad_, /*train_base=*/false);
+  for (const auto& p : deploy_params_)
+    for (size_t i = 0; i < p.size; ++i)
+      if (!std::isfinite(p.grad[i])) return std::numeric_limits<float>::quiet_NaN();
+  const float norm = policy::clip_grad_norm(
+      deploy_params_, config_.ppo.max_grad_norm > 0 ? config_.ppo.max_grad_norm : std::numeric_limits<float>::infinity());
+  deploy_optimiser_->step();
+  return norm;
+}
+
+void TestTimeLearner::gather_features(const std::vector<Transition>& batch) {
+  mb_features_.resize(static_cast<Eigen::Index>(batch.size()), model_.fusion_features());
+  for (size_t i = 0; i < batch.size(); ++i)
+    mb_features_.row(static_cast<Eigen::Index>(i)) = ppo_model_.feature_row(batch[i].observation);
+}
+
+void TestTimeLearner::entropy_step(AdapterUpdate& u) {
+  // loss = mean_i sum_d H(pi_d(. | o_i)); entropy_backward gives d(sum_i w_i H_i) / d logits.
+  gather_features(batch_);
+  model_.forward_features(mb_features_, mb_ws_);
+  const Eigen::Index n = mb_features_.rows();
+  policy::entropy_backward(mb_ws_.log_probs, kActionDims, policy::Vector::Constant(n, 1.0f / static_cast<float>(n)),
+                           dlogits_);
+  for (size_t i = 0; i < deploy_params_.size(); ++i)
+    std::copy(deploy_params_[i].value, deploy_params_[i].value + deploy_params_[i].size, deploy_snapshot_[i].begin());
+  const float norm = step_on_dlogits();
+  if (std::isnan(norm)) {
+    u.stats.skipped = "non-finite gradient";
+    return;
+  }
+  model_.forward_features(mb_features_, mb_ws_);
+  if (!mb_ws_.log_probs.allFinite()) {
+    for (size_t i = 0; i < deploy_params_.size(); ++i)
+      std::copy(deploy_snapshot_[i].begin(), deploy_snapshot_[i].end(), deploy_params_[i].value);
+    deploy_optimiser_->reset();
+    u.stats.skipped = "non-finite parameter after the step";
+    return;
+  }
+  u.stats.applied = true;
+  u.stats.epochs = 1;
+  u.stats.grad_norm = norm;
 }
 
 std::vector<Transition> ttrl_candidates(const std::vector<Transition>& batch, const policy::Matrix& log_probs,

@@ -160,8 +160,9 @@ class LearnerService {
     for (const learner::AdapterUpdate& u : updates_out_) {
       ++updates_;
       advantages_ += u.stats.advantage.sum();
-      const bool warm_up = u.stats.skipped.rfind("warm-up", 0) == 0;
-      if (!u.stats.applied && !warm_up && learner_.updates_undone() <= 5)
+      // Not undone: the deploy learner's warm-up and its guard's rollbacks (logged below).
+      const bool by_design = u.stats.skipped.rfind("warm-up", 0) == 0 || u.stats.skipped.rfind("rolled back", 0) == 0;
+      if (!u.stats.applied && !by_design && learner_.updates_undone() <= 5)
         spdlog::warn("episode {}: update {} undone ({}); republishing the previous adapter", u.episode_id, u.version,
                      u.stats.skipped);
       if (!u.guard.empty()) spdlog::info("episode {}: guard: {}", u.episode_id, u.guard);
@@ -240,7 +241,8 @@ int main(int argc, char** argv) {
   app.add_option("--max-grad-norm", L.ppo.max_grad_norm, "global-norm gradient clip (<= 0: none)")->capture_default_str();
   app.add_option("--advantage", o.advantage,
                   "progress (adv = r_t), centered (r_t minus the update's mean), gae, random-sign (+-r_t: a "
-                  "control), or ttrl (the TTRL baseline: majority-vote pseudo-labels, no progress)")
+                  "control), ttrl (the TTRL baseline: majority-vote pseudo-labels, no progress), or entropy (the Tent-style "
+                  "baseline: minimise the action distributions' entropy, no progress)")
       ->capture_default_str()
       ->check(CLI::IsMember(learner::advantage_option_names()));
   int ttrl_candidates = 8;
@@ -280,6 +282,8 @@ int main(int argc, char** argv) {
     // TTRL keeps the plain reward advantage: its pseudo-labels are the reward.
     if (o.advantage == "ttrl")
       L.ttrl_candidates = ttrl_candidates;
+    else if (o.advantage == "entropy")
+      L.entropy_minimisation = true;
     else
       L.ppo.advantage = learner::advantage_mode_from_name(o.advantage);
     L.lora.layers = policy::parse_layer_list(o.lora_layers);

@@ -118,6 +118,20 @@ TEST(AdaptationControl, UpperHalfRewardMovesTheMassTheWayTheRewardSays) {
   }
 }
 
+// The Tent-style baseline: whatever the reward, its updates make the action distributions at the
+// observations sharper (the entropy the diagnostics report falls).
+TEST(AdaptationControl, EntropyMinimisationSharpensTheActionDistributions) {
+  TestTimeLearnerConfig c;
+  c.entropy_minimisation = true;
+  TestTimeLearner learner(scene().base, c);
+  const auto updates = run_upper_half_control(learner, 20, 1.0);
+  double first = 0, last = 0;
+  for (int d = 0; d < kActionDims; ++d) first += updates.front().shift.entropy[d], last += updates.back().shift.entropy[d];
+  std::printf("entropy minimisation: summed entropy %.3f -> %.3f nats after 20 updates\n", first, last);
+  for (const auto& u : updates) ASSERT_TRUE(u.stats.applied) << u.stats.skipped;
+  EXPECT_LT(last, first - 0.1);
+}
+
 TEST(PolicyShift, KlIsZeroForTheSameDistributionAndMatchesAHandComputedCase) {
   policy::Matrix a = policy::Matrix::Constant(2, 7 * 256, std::log(1.0f / 256));
   EXPECT_NEAR(mean_grouped_kl(a, a), 0.0, 1e-9);

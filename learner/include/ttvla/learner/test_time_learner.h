@@ -46,10 +46,15 @@ struct TestTimeLearnerConfig {
   // fraction of its dimensions that match it; PPO then updates on the candidates. Progress
   // messages are still joined (they make a transition ready) but not used. Run it with K = 1.
   int ttrl_candidates = 0;
+  // The self-supervised baseline of a model without a language head (Tent-style) when true:
+  // each update takes one AdamW step that lowers the mean entropy of the action distributions
+  // at the batch's observations; neither progress nor the sampled actions enter it.
+  bool entropy_minimisation = false;
 };
 
 // What `--advantage` takes, in the learner service and `ttvla eval`: the names of
-// advantage_modes(), and "ttrl" (the TTRL baseline above, on the plain reward advantage).
+// advantage_modes(), "ttrl" (the TTRL baseline above, on the plain reward advantage) and
+// "entropy" (entropy minimisation above).
 std::vector<std::string> advantage_option_names();
 
 // TTRL's pseudo-labelled batch for `batch` (see TestTimeLearnerConfig::ttrl_candidates), given
@@ -109,6 +114,13 @@ class TestTimeLearner {
   void deploy_update(std::vector<AdapterUpdate>& out);
   // deploy: one update's gradient steps on replay minibatches; fills stats and shift.
   void deploy_steps(AdapterUpdate& u);
+  // The entropy-minimisation baseline's update on the batch's observations.
+  void entropy_step(AdapterUpdate& u);
+  // One AdamW step on the loss whose d / d logits at mb_features_ (forwarded into mb_ws_) is
+  // dlogits_: backward, the finite check, the global-norm clip. Returns the norm before clipping,
+  // or NaN (and no step) for a non-finite gradient.
+  float step_on_dlogits();
+  void gather_features(const std::vector<Transition>& batch);  // their fusion rows into mb_features_
   // deploy: the current episode enters the replay and the guard judges it; returns what it did.
   std::string finish_deploy_episode();
   PolicyShift shift_of(const policy::Matrix& before, const policy::Matrix& after, const policy::Matrix& base,
