@@ -1,19 +1,33 @@
 #!/usr/bin/env bash
-# Reproduces docs/ADAPTATION.md's figures. The positive control: calib_shift (the commanded xy
-# turned 55 degrees), 200 paired episodes per arm on the evaluation seeds 0..199, the oracle
-# estimator, the three arms baseline (the shipped policy), ttvla (the paper's per-episode learner
-# at its settings) and deploy (the deployment-time learner at its defaults), one worker so that
-# the deploy learner sees the task's episodes in seed order. Then, with UNSEEN_TRIALS > 0, the
-# 15 unseen tasks with the learned estimator (the figures of section 4 need 100). Every run
-# resumes. Usage: scripts/adaptation.sh [OUT] (environment: UNSEEN_TRIALS, default 0).
+# Reproduces docs/ADAPTATION.md's figures on the evaluation seeds. The positive control is
+# calib_shift (the commanded xy turned 55 degrees) with the oracle estimator:
+#   - baseline (the shipped policy) and deploy (the deployment-time learner at its defaults) on
+#     seeds 0..399, one worker, so that the deploy learner sees the task's episodes in seed order;
+#   - ttvla (the paper's per-episode learner at its settings) and the Tent-style baseline
+#     (--advantage entropy) on seeds 0..199, each paired with the same baseline episodes (copied
+#     in: lockstep episodes are deterministic).
+# Every run resumes, so the script can be stopped and started again. The three runs are
+# independent but for the copied baseline: `ttvla eval` writes each folder's report again when a
+# resumed run finds every episode on record. Usage: scripts/adaptation.sh [OUT]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-out/adaptation}"
 bin=build/bin/ttvla
-"$bin" eval --policy vla --arms baseline,ttvla,deploy --suite calib_shift --trials 200 --seed 0 \
-  --estimator oracle --resume --out "$out/calib_shift"
-if [ "${UNSEEN_TRIALS:-0}" -gt 0 ]; then
-  "$bin" eval --policy vla --arms baseline,ttvla,deploy --suite unseen --trials "$UNSEEN_TRIALS" --seed 0 \
-    --estimator learned --resume --out "$out/unseen"
-fi
-echo "results: $out/*/results.md (learning curves, second-half comparisons), $out/*/kl.png"
+control=(--policy vla --suite calib_shift --seed 0 --estimator oracle --resume)
+"$bin" eval "${control[@]}" --arms baseline,deploy --trials 400 --out "$out/calib_shift"
+# The baseline records of seeds 0..199 into DIR (once), so that DIR's report pairs its arm with them.
+with_baseline() {
+  mkdir -p "$1"
+  [ -s "$1/episodes.jsonl" ] && grep -q '"arm":"baseline"' "$1/episodes.jsonl" && return 0
+  python3 - "$out/calib_shift/episodes.jsonl" "$1/episodes.jsonl" <<'PY'
+import json, sys
+kept = [l for l in open(sys.argv[1]) if json.loads(l)["arm"] == "baseline" and json.loads(l)["seed"] < 200]
+with open(sys.argv[2], "a") as f:
+    f.writelines(kept)
+PY
+}
+with_baseline "$out/calib_shift-ttvla"
+"$bin" eval "${control[@]}" --arms baseline,ttvla --trials 200 --out "$out/calib_shift-ttvla"
+with_baseline "$out/calib_shift-entropy"
+"$bin" eval "${control[@]}" --arms baseline,ttvla --advantage entropy --trials 200 --out "$out/calib_shift-entropy"
+echo "results: $out/calib_shift*/results.md (learning curves, second-half comparisons), kl.png"
