@@ -68,18 +68,17 @@ struct EvalOptions {
   std::string advantage = "progress";
   // --arms deploy: the deployment-time learner's settings (ttvla-learner --mode deploy)
   struct Deploy {
-    float lr = 3e-4f;
+    learner::DeployConfig config;  // its defaults are the learner's
     int epochs = 1;
     std::string credit = "to-go";
-    int replay_episodes = 16, minibatch = 64, warmup_episodes = 8, guard_window = 12;
-    double kl_coef = 0.05, kl_max = 3.0, guard_margin = 0.1, guard_z = 2.5;
     // As ttvla-learner arguments; also what the workers of --workers pass on.
     std::vector<std::string> learner_args() const {
-      return {"--lr", exact(lr), "--epochs", std::to_string(epochs), "--credit", credit,
-              "--replay-episodes", std::to_string(replay_episodes), "--minibatch", std::to_string(minibatch),
-              "--warmup-episodes", std::to_string(warmup_episodes), "--guard-window", std::to_string(guard_window),
-              "--kl-coef", exact(kl_coef), "--kl-max", exact(kl_max), "--guard-margin", exact(guard_margin),
-              "--guard-z", exact(guard_z)};
+      const auto& c = config;
+      return {"--lr", exact(c.lr), "--epochs", std::to_string(epochs), "--credit", credit,
+              "--replay-episodes", std::to_string(c.replay_episodes), "--minibatch", std::to_string(c.minibatch),
+              "--warmup-episodes", std::to_string(c.warmup_episodes), "--guard-window", std::to_string(c.guard_window),
+              "--kl-coef", exact(c.kl_coef), "--kl-max", exact(c.kl_max), "--guard-margin", exact(c.guard_margin),
+              "--guard-z", exact(c.guard_z)};
     }
   } deploy;
   bool resume = false;
@@ -724,10 +723,10 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
                   "pseudo-labels; use --update-interval 1); entropy: the Tent-style baseline (minimise the action "
                   "entropy at each batch's observations)")
       ->check(CLI::IsMember(learner::advantage_option_names()))->capture_default_str();
-  auto& D = o.deploy;
+  auto& D = o.deploy.config;
   cmd->add_option("--deploy-lr", D.lr, "--arms deploy: the learner's AdamW learning rate")->check(CLI::PositiveNumber)->capture_default_str();
-  cmd->add_option("--deploy-epochs", D.epochs, "--arms deploy: minibatch steps per update")->check(CLI::Range(1, 64))->capture_default_str();
-  cmd->add_option("--deploy-credit", D.credit, "--arms deploy: to-go (progress still to come from each step) or episode (its return), against the replay's mean")
+  cmd->add_option("--deploy-epochs", o.deploy.epochs, "--arms deploy: minibatch steps per update")->check(CLI::Range(1, 64))->capture_default_str();
+  cmd->add_option("--deploy-credit", o.deploy.credit, "--arms deploy: to-go (progress still to come from each step) or episode (its return), against the replay's mean")
       ->check(CLI::IsMember({"to-go", "episode"}))->capture_default_str();
   cmd->add_option("--deploy-replay-episodes", D.replay_episodes, "--arms deploy: finished episodes in the replay")->check(CLI::Range(1, 1000))->capture_default_str();
   cmd->add_option("--deploy-minibatch", D.minibatch, "--arms deploy: transitions per step")->check(CLI::Range(1, 4096))->capture_default_str();

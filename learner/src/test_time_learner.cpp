@@ -46,17 +46,20 @@ TestTimeLearner::TestTimeLearner(policy::CompactVla base, const TestTimeLearnerC
     if (config.ttrl_candidates > 0 || config.entropy_minimisation)
       throw std::invalid_argument("test-time learner: TTRL and entropy minimisation are per-episode modes");
     if (d.replay_episodes < 1 || d.minibatch < 1 || d.guard_window < 1 || d.warmup_episodes < 0 ||
-        !(d.kl_coef >= 0) || !(d.kl_max > 0) || !(d.advantage_std_floor > 0) || !(d.guard_margin >= 0))
+        !(d.kl_coef >= 0) || !(d.kl_max > 0) || !(d.advantage_std_floor > 0) || !(d.guard_margin >= 0) ||
+        !(d.lr > 0))
       throw std::invalid_argument(
           "test-time learner: deploy needs replay_episodes, minibatch and guard_window >= 1, warmup_episodes >= 0, "
-          "kl_coef >= 0, kl_max > 0, advantage_std_floor > 0 and guard_margin >= 0");
+          "kl_coef >= 0, kl_max > 0, advantage_std_floor > 0, guard_margin >= 0 and lr > 0");
   }
   base_model_id_ = model_.base_model_id();  // of the base tensors only, as the inference service's
   initial_adapter_ = model_.export_adapter(base_model_id_);
   trusted_adapter_ = initial_adapter_;
   model_.init_grad(deploy_grad_);
   deploy_params_ = model_.lora_params(deploy_grad_);
-  deploy_optimiser_.emplace(config.ppo.adam, deploy_params_);
+  policy::AdamWConfig adam = config.ppo.adam;
+  if (config.mode == LearnerMode::deploy) adam.lr = config.deploy.lr;
+  deploy_optimiser_.emplace(adam, deploy_params_);
   deploy_snapshot_.resize(deploy_params_.size());
   for (size_t i = 0; i < deploy_params_.size(); ++i) deploy_snapshot_[i].resize(deploy_params_[i].size);
 }

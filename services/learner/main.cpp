@@ -75,7 +75,8 @@ class LearnerService {
       spdlog::warn("not matched after 60 s: {}; going on, episodes may lose their first steps", absent);
     spdlog::info("ready on domain {}: mode {}, base model {}, K {}, lr {}, epochs {}, eps {}, {} {}, LoRA {} (r {}, alpha {})",
                  participant_.domain_id(), options_.mode, learner_.base_model_id(), options_.learner.buffer.batch_size,
-                 options_.learner.ppo.adam.lr, options_.learner.ppo.epochs, options_.learner.ppo.clip_eps,
+                 options_.mode == "deploy" ? options_.learner.deploy.lr : options_.learner.ppo.adam.lr,
+                 options_.learner.ppo.epochs, options_.learner.ppo.clip_eps,
                  options_.mode == "deploy" ? "credit" : "advantage",
                  options_.mode == "deploy" ? options_.credit : options_.advantage, options_.lora_layers,
                  options_.learner.lora.config.rank, options_.learner.lora.config.alpha);
@@ -235,7 +236,8 @@ int main(int argc, char** argv) {
   CLI::App app{"ttvla-learner: test-time PPO on the policy's LoRA adapter, as a DDS participant"};
   app.add_option("--weights", o.weights, "base weights (.safetensors), the inference service's")->capture_default_str();
   app.add_option("--update-interval", k, "K: transitions per update")->capture_default_str()->check(CLI::Range(1, 1024));
-  app.add_option("--lr", L.ppo.adam.lr, "AdamW learning rate")->capture_default_str()->check(CLI::PositiveNumber);
+  float lr = 0;
+  app.add_option("--lr", lr, "AdamW learning rate (default 1e-4; --mode deploy: 3e-4)")->check(CLI::PositiveNumber);
   app.add_option("--clip-eps", L.ppo.clip_eps, "PPO ratio clip")->capture_default_str()->check(CLI::Range(0.0, 1.0));
   app.add_option("--epochs", L.ppo.epochs, "gradient steps per update")->capture_default_str()->check(CLI::Range(1, 64));
   app.add_option("--max-grad-norm", L.ppo.max_grad_norm, "global-norm gradient clip (<= 0: none)")->capture_default_str();
@@ -288,6 +290,7 @@ int main(int argc, char** argv) {
       L.ppo.advantage = learner::advantage_mode_from_name(o.advantage);
     L.lora.layers = policy::parse_layer_list(o.lora_layers);
     L.mode = learner::learner_mode_from_name(o.mode);
+    if (lr > 0) (L.mode == learner::LearnerMode::deploy ? L.deploy.lr : L.ppo.adam.lr) = lr;
     D.credit = learner::credit_from_name(o.credit);
     LearnerService(o, policy::CompactVla::load(o.weights)).run();
   } catch (const std::exception& e) {

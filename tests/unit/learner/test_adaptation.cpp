@@ -268,8 +268,7 @@ std::vector<AdapterUpdate> run_deploy_episodes(TestTimeLearner& learner, int epi
 
 TestTimeLearnerConfig deploy_config() {
   TestTimeLearnerConfig c;
-  c.mode = LearnerMode::deploy;
-  c.ppo.adam.lr = 3e-4f;
+  c.mode = LearnerMode::deploy;  // lr 3e-4, its default
   c.deploy.warmup_episodes = 2;
   return c;
 }

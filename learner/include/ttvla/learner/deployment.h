@@ -30,6 +30,7 @@ Credit credit_from_name(const std::string& name);  // "episode", "to-go"; else s
 struct DeployConfig {
   size_t replay_episodes = 16;  // completed episodes kept (the group of the baseline)
   size_t minibatch = 64;        // transitions per gradient step, drawn from the replay
+  float lr = 3e-4f;             // AdamW's (the rest of its settings and the epochs: PpoUpdateConfig)
   Credit credit = Credit::to_go;
   double advantage_std_floor = 0.05;  // progress units: a replay of near-equal episodes moves little
   double kl_coef = 0.05;        // beta of the beta * KL(adapted || base) penalty per gradient step
