@@ -726,8 +726,8 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   auto& D = o.deploy.config;
   cmd->add_option("--deploy-lr", D.lr, "--arms deploy: the learner's AdamW learning rate")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--deploy-epochs", o.deploy.epochs, "--arms deploy: minibatch steps per update")->check(CLI::Range(1, 64))->capture_default_str();
-  cmd->add_option("--deploy-credit", o.deploy.credit, "--arms deploy: to-go (progress still to come from each step) or episode (its return), against the replay's mean")
-      ->check(CLI::IsMember({"to-go", "episode"}))->capture_default_str();
+  cmd->add_option("--deploy-credit", o.deploy.credit, "--arms deploy: to-go (progress still to come from each step), episode (its return) or step (r_t, a control), against the replay's mean")
+      ->check(CLI::IsMember({"to-go", "episode", "step"}))->capture_default_str();
   cmd->add_option("--deploy-replay-episodes", D.replay_episodes, "--arms deploy: finished episodes in the replay")->check(CLI::Range(1, 1000))->capture_default_str();
   cmd->add_option("--deploy-minibatch", D.minibatch, "--arms deploy: transitions per step")->check(CLI::Range(1, 4096))->capture_default_str();
   cmd->add_option("--deploy-warmup-episodes", D.warmup_episodes, "--arms deploy: episodes with the base policy first")->check(CLI::Range(0, 1000))->capture_default_str();

@@ -1,10 +1,15 @@
 // What `ttvla eval` writes about a run: per-episode records (DIR/episodes.jsonl, appended as
 // episodes finish and read back by --resume), and the reports made from them:
 //   results.json  per task and arm: episodes, successes, success_rate, ci95 (Wilson), seeds; with
-//                 two arms, per task and pooled: delta, relative_gain, delta_ci95, mcnemar_p
+//                 two arms, per task and pooled: delta, relative_gain, delta_ci95, mcnemar_p, and
+//                 the same on each task's later half of the seeds (comparisons_second_half);
+//                 learning_curves: success per block of 20 episodes in seed order, and for
+//                 learning arms success by the episode's final kl_to_base
 //   results.csv   one row per task and arm
-//   results.md    the paper's Table 1 layout: groups of tasks with averages, delta, relative gain
-//   success.png   success per task and arm with 95% intervals; progress.png progress curves
+//   results.md    the paper's Table 1 layout: groups of tasks with averages, delta, relative gain;
+//                 the learning curves and the second-half comparison
+//   success.png   success per task and arm with 95% intervals; progress.png progress curves;
+//                 kl.png the learning arms' mean kl_to_base against the step
 #pragma once
 
 #include <nlohmann/json.hpp>

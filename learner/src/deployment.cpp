@@ -13,7 +13,8 @@ namespace ttvla::learner {
 Credit credit_from_name(const std::string& name) {
   if (name == "episode") return Credit::episode;
   if (name == "to-go") return Credit::to_go;
-  throw std::invalid_argument("credit '" + name + "': not one of episode, to-go");
+  if (name == "step") return Credit::step;
+  throw std::invalid_argument("credit '" + name + "': not one of episode, to-go, step");
 }
 
 void EpisodeReplay::add(ReplayEpisode episode) {
@@ -30,13 +31,19 @@ void EpisodeReplay::add(ReplayEpisode episode) {
 
 void EpisodeReplay::recompute_advantages() {
   // to-go: G_t = p_T - p_t against the mean G_t of the replay's episodes that reached step t;
-  // episode: G_0 against the mean G_0. One spread over all of them scales the advantages.
+  // episode: G_0 against the mean G_0; step: r_t = p_(t+1) - p_t against the mean r_t. One spread
+  // over all of them scales the advantages.
   size_t longest = 0;
   for (const auto& e : episodes_) longest = std::max(longest, e.steps());
   std::vector<double> sum(longest, 0.0);
   std::vector<int> count(longest, 0);
   auto to_go = [this](const ReplayEpisode& e, size_t t) {
-    return e.progress.back() - e.progress[config_.credit == Credit::to_go ? t : 0];
+    switch (config_.credit) {
+      case Credit::episode: return e.progress.back() - e.progress.front();
+      case Credit::to_go: return e.progress.back() - e.progress[t];
+      case Credit::step: break;
+    }
+    return e.progress[t + 1] - e.progress[t];
   };
   for (const auto& e : episodes_)
     for (size_t t = 0; t < e.steps(); ++t) sum[t] += to_go(e, t), ++count[t];

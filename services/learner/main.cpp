@@ -259,10 +259,10 @@ int main(int argc, char** argv) {
       ->capture_default_str()
       ->check(CLI::IsMember({"ttvla", "deploy"}));
   auto& D = L.deploy;
-  app.add_option("--credit", o.credit, "deploy: advantage of a step, to-go (progress still to come) or episode "
-                                      "(the episode's return), each against the replay's mean")
+  app.add_option("--credit", o.credit, "deploy: advantage of a step, to-go (progress still to come), episode (the episode's return) "
+                                      "or step (r_t, a control), each against the replay's mean at that step")
       ->capture_default_str()
-      ->check(CLI::IsMember({"to-go", "episode"}));
+      ->check(CLI::IsMember({"to-go", "episode", "step"}));
   app.add_option("--replay-episodes", D.replay_episodes, "deploy: finished episodes kept")->capture_default_str()->check(CLI::Range(1, 1000));
   app.add_option("--minibatch", D.minibatch, "deploy: transitions per gradient step")->capture_default_str()->check(CLI::Range(1, 4096));
   app.add_option("--kl-coef", D.kl_coef, "deploy: beta of the KL(adapted || base) penalty")->capture_default_str()->check(CLI::NonNegativeNumber);

@@ -192,6 +192,12 @@ TEST(EpisodeReplay, AdvantagesCompareEachStepWithTheReplaysMean) {
   whole.add(episode_with(2, {0.0, 0.0, 0.6}));  // return 0.6
   EXPECT_NEAR(whole.episodes()[0].advantage[1], -1.0, 1e-9);
   EXPECT_NEAR(whole.episodes()[1].advantage[0], 1.0, 1e-9);
+  c.credit = Credit::step;
+  EpisodeReplay step(c);
+  step.add(episode_with(1, {0.0, 0.4, 0.4}));  // r: 0.4, 0.0
+  step.add(episode_with(2, {0.0, 0.0, 0.2}));  // r: 0.0, 0.2; centred +-0.2, +-0.1; spread sqrt(0.025)
+  EXPECT_NEAR(step.episodes()[0].advantage[0], 0.2 / std::sqrt(0.025), 1e-9);
+  EXPECT_NEAR(step.episodes()[1].advantage[1], 0.1 / std::sqrt(0.025), 1e-9);
   c.replay_episodes = 1;
   EpisodeReplay one(c);
   one.add(episode_with(1, {0.0, 1.0}));

@@ -22,10 +22,12 @@
 
 namespace ttvla::learner {
 
-// What an advantage credits: the whole episode's return (every step the same), or the return
-// still to come from each step, each against the replay's mean at that step.
-enum class Credit { episode, to_go };
-Credit credit_from_name(const std::string& name);  // "episode", "to-go"; else std::invalid_argument naming them
+// What an advantage credits, each against the replay's mean at that step: the whole episode's
+// return (every step the same), the return still to come from each step, or the one-step
+// progress difference r_t (TT-VLA's reward, here as a control of what the credit is worth).
+enum class Credit { episode, to_go, step };
+// "episode", "to-go", "step"; else std::invalid_argument naming them.
+Credit credit_from_name(const std::string& name);
 
 struct DeployConfig {
   size_t replay_episodes = 16;  // completed episodes kept (the group of the baseline)
