@@ -167,7 +167,6 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
   nlohmann::json j = header;
   j["format"] = "ttvla-results/1";
   j["tasks"] = nlohmann::json::array();
-  j["comparisons"] = nlohmann::json::array();
   std::ofstream csv(dir + "/results.csv");
   csv << "task,arm,episodes,successes,success_rate,ci95_low,ci95_high\n";
   for (const auto& task : tasks)
@@ -184,39 +183,30 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
       csv << task << "," << arm << "," << s.episodes << "," << s.successes << "," << s.rate() << "," << lo << ","
           << hi << "\n";
     }
-  // Paired comparisons of every later arm against the first, per task and pooled.
-  for (size_t k = 1; k < arms.size(); ++k) {
-    std::vector<int> pooled_first, pooled_second;  // every task's pairs
-    for (const auto& task : tasks) {
-      auto a = by.find({task, arms[0]}), b = by.find({task, arms[k]});
-      if (a == by.end() || b == by.end()) continue;
-      std::vector<int> first, second;
-      append_pairs(a->second, b->second, first, second);
-      nlohmann::json c = compare(first, second);
-      c["task"] = task, c["first"] = arms[0], c["second"] = arms[k];
-      j["comparisons"].push_back(c);
-      append_pairs(a->second, b->second, pooled_first, pooled_second);
+  // Paired comparisons of every later arm against the first, per task and pooled: on all the
+  // seeds both ran, and on each task's later half of them (where a learner that carries its
+  // adapter over should show what it learned).
+  using Pairing = void (*)(const ArmStats&, const ArmStats&, std::vector<int>&, std::vector<int>&);
+  for (const auto& [key, pairing] : {std::pair<const char*, Pairing>{"comparisons", append_pairs},
+                                     {"comparisons_second_half", append_second_half}}) {
+    j[key] = nlohmann::json::array();
+    for (size_t k = 1; k < arms.size(); ++k) {
+      std::vector<int> pooled_first, pooled_second;  // every task's pairs
+      for (const auto& task : tasks) {
+        auto a = by.find({task, arms[0]}), b = by.find({task, arms[k]});
+        if (a == by.end() || b == by.end()) continue;
+        std::vector<int> first, second;
+        pairing(a->second, b->second, first, second);
+        nlohmann::json c = compare(first, second);
+        c["task"] = task, c["first"] = arms[0], c["second"] = arms[k];
+        j[key].push_back(c);
+        pooled_first.insert(pooled_first.end(), first.begin(), first.end());
+        pooled_second.insert(pooled_second.end(), second.begin(), second.end());
+      }
+      nlohmann::json pooled = compare(pooled_first, pooled_second);
+      pooled["task"] = "pooled", pooled["first"] = arms[0], pooled["second"] = arms[k];
+      j[key].push_back(pooled);
     }
-    nlohmann::json pooled = compare(pooled_first, pooled_second);
-    pooled["task"] = "pooled", pooled["first"] = arms[0], pooled["second"] = arms[k];
-    j["comparisons"].push_back(pooled);
-    // The same on each task's later half of the seeds: where a learner that carries its adapter
-    // over should show what it learned.
-    std::vector<int> late_first, late_second;
-    for (const auto& task : tasks) {
-      auto a = by.find({task, arms[0]}), b = by.find({task, arms[k]});
-      if (a == by.end() || b == by.end()) continue;
-      std::vector<int> first, second;
-      append_second_half(a->second, b->second, first, second);
-      nlohmann::json c = compare(first, second);
-      c["task"] = task, c["first"] = arms[0], c["second"] = arms[k];
-      j["comparisons_second_half"].push_back(c);
-      late_first.insert(late_first.end(), first.begin(), first.end());
-      late_second.insert(late_second.end(), second.begin(), second.end());
-    }
-    nlohmann::json late = compare(late_first, late_second);
-    late["task"] = "pooled", late["first"] = arms[0], late["second"] = arms[k];
-    j["comparisons_second_half"].push_back(late);
   }
   j["learning_curves"] = nlohmann::json::array();
   for (const auto& task : tasks)
