@@ -34,7 +34,7 @@ struct Options {
   std::string lora_layers = "fc1,fc2,head";
   std::string advantage = "progress";
   std::string mode = "ttvla";
-  std::string credit = "to-go";
+  std::string credit = "step";
   std::string diagnostics;  // JSON lines file, one per update; empty: none
 };
 
@@ -260,7 +260,7 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"ttvla", "deploy"}));
   auto& D = L.deploy;
   app.add_option("--credit", o.credit, "deploy: advantage of a step, to-go (progress still to come), episode (the episode's return) "
-                                      "or step (r_t, a control), each against the replay's mean at that step")
+                                      "or step (r_t), each against the replay's mean at that step")
       ->capture_default_str()
       ->check(CLI::IsMember({"to-go", "episode", "step"}));
   app.add_option("--replay-episodes", D.replay_episodes, "deploy: finished episodes kept")->capture_default_str()->check(CLI::Range(1, 1000));

@@ -4,8 +4,9 @@
 //
 // A deployed cell runs one task episode after episode; the adapter carries over. Each completed
 // episode enters the replay with its progress curve; its advantages compare it with the other
-// episodes there (a group baseline, GRPO-style): by default each step's progress still to come,
-// G_t = p_T - p_t, minus the replay's mean G_t at the same step, over the replay's spread. The
+// episodes there (a group baseline, GRPO-style): by default each step's progress difference
+// r_t = p_(t+1) - p_t minus the replay's mean r_t at the same step, over the replay's spread
+// (Credit lists the others). The
 // learner's updates (one per K steps, as TT-VLA's cadence) draw minibatches from the replay, so
 // every update learns from episodes that are finished and whose outcome is known.
 #pragma once
@@ -24,7 +25,7 @@ namespace ttvla::learner {
 
 // What an advantage credits, each against the replay's mean at that step: the whole episode's
 // return (every step the same), the return still to come from each step, or the one-step
-// progress difference r_t (TT-VLA's reward, here as a control of what the credit is worth).
+// progress difference r_t (TT-VLA's reward).
 enum class Credit { episode, to_go, step };
 // "episode", "to-go", "step"; else std::invalid_argument naming them.
 Credit credit_from_name(const std::string& name);
@@ -33,7 +34,7 @@ struct DeployConfig {
   size_t replay_episodes = 16;  // completed episodes kept (the group of the baseline)
   size_t minibatch = 64;        // transitions per gradient step, drawn from the replay
   float lr = 3e-4f;             // AdamW's (the rest of its settings and the epochs: PpoUpdateConfig)
-  Credit credit = Credit::to_go;
+  Credit credit = Credit::step;  // measured best on calib_shift's development seeds (docs/ADAPTATION.md)
   double advantage_std_floor = 0.05;  // progress units: a replay of near-equal episodes moves little
   double kl_coef = 0.05;        // beta of the beta * KL(adapted || base) penalty per gradient step
   // Guard. The first warmup_episodes of a task run with the base policy and measure its mean
