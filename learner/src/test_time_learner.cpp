@@ -55,13 +55,13 @@ TestTimeLearner::TestTimeLearner(policy::CompactVla base, const TestTimeLearnerC
   base_model_id_ = model_.base_model_id();  // of the base tensors only, as the inference service's
   initial_adapter_ = model_.export_adapter(base_model_id_);
   trusted_adapter_ = initial_adapter_;
-  model_.init_grad(deploy_grad_);
-  deploy_params_ = model_.lora_params(deploy_grad_);
+  model_.init_grad(step_grad_);
+  step_params_ = model_.lora_params(step_grad_);
   policy::AdamWConfig adam = config.ppo.adam;
   if (config.mode == LearnerMode::deploy) adam.lr = config.deploy.lr;
-  deploy_optimiser_.emplace(adam, deploy_params_);
-  deploy_snapshot_.resize(deploy_params_.size());
-  for (size_t i = 0; i < deploy_params_.size(); ++i) deploy_snapshot_[i].resize(deploy_params_[i].size);
+  step_optimiser_.emplace(adam, step_params_);
+  step_snapshot_.resize(step_params_.size());
+  for (size_t i = 0; i < step_params_.size(); ++i) step_snapshot_[i].resize(step_params_[i].size);
 }
 
 std::vector<std::string> advantage_option_names() {
@@ -78,7 +78,7 @@ void TestTimeLearner::begin_episode(uint64_t episode_id, uint32_t horizon, bool 
   buffer_.begin_episode(episode_id, horizon);
   ppo_model_.clear();
   ttrl_rng_ = Rng(config_.lora_seed ^ (episode_id * 0x9e3779b97f4a7c15ULL), 0x771);
-  horizon_ = horizon, episode_updates_ = 0, episode_transitions_ = 0, last_step_ = -1;
+  horizon_ = horizon, episode_transitions_ = 0;
   current_ = {};
   current_.episode_id = episode_id;
   current_rows_.clear(), current_tokens_.clear(), current_logp_.clear();
@@ -90,7 +90,7 @@ void TestTimeLearner::begin_episode(uint64_t episode_id, uint32_t horizon, bool 
   replay_.clear();
   guard_.reset();
   trusted_adapter_ = initial_adapter_;
-  deploy_optimiser_->reset();
+  step_optimiser_->reset();
 }
 
 void TestTimeLearner::end_episode() {
@@ -165,9 +165,8 @@ void TestTimeLearner::deploy_update(std::vector<AdapterUpdate>& out) {
     current_tokens_.insert(current_tokens_.end(), t.tokens.begin(), t.tokens.end());
     current_logp_.push_back(t.logp_old);
     if (current_.progress.empty()) current_.progress.push_back(t.progress);
-    current_.progress.push_back(t.next_progress);  // a gap leaves the curve one step short there
+    current_.progress.push_back(t.next_progress);  // after a gap (a transition never joined) indices run one behind the steps
     ++episode_transitions_;
-    last_step_ = t.step;
     // The episode's last transition: it enters the replay before the update it completes.
     if (horizon_ > 0 && t.step + 1 == horizon_) guard_event = finish_deploy_episode();
     // One update per K joined transitions, as TT-VLA's cadence (the inference service waits for it).
@@ -187,7 +186,6 @@ void TestTimeLearner::deploy_update(std::vector<AdapterUpdate>& out) {
       guard_event.clear();
       u.adapter = model_.export_adapter(base_model_id_);
       out.push_back(std::move(u));
-      ++episode_updates_;
     }
   }
 }
@@ -219,7 +217,7 @@ std::string TestTimeLearner::finish_deploy_episode() {
       return "";
     case DeployGuard::Decision::roll_back:
       model_.import_adapter(trusted_adapter_, "the last trusted adapter", base_model_id_);
-      deploy_optimiser_->reset();
+      step_optimiser_->reset();
       return "rolled back to the last trusted adapter: " + guard_.reason();
   }
   return "";
@@ -238,11 +236,11 @@ void TestTimeLearner::deploy_steps(AdapterUpdate& u) {
   Rng rng(config_.lora_seed ^ (uint64_t{u.version} * 0x9e3779b97f4a7c15ULL), 0xd3e);
   for (int epoch = 0; epoch < config_.ppo.epochs; ++epoch) {
     replay_.sample(d.minibatch, rng, mb_features_, mb_tokens_, mb_logp_old_, mb_advantage_);
-    for (size_t i = 0; i < deploy_params_.size(); ++i)
-      std::copy(deploy_params_[i].value, deploy_params_[i].value + deploy_params_[i].size, deploy_snapshot_[i].begin());
+    for (size_t i = 0; i < step_params_.size(); ++i)
+      std::copy(step_params_[i].value, step_params_[i].value + step_params_[i].size, step_snapshot_[i].begin());
     auto undo = [&](const std::string& why) {
-      for (size_t i = 0; i < deploy_params_.size(); ++i)
-        std::copy(deploy_snapshot_[i].begin(), deploy_snapshot_[i].end(), deploy_params_[i].value);
+      for (size_t i = 0; i < step_params_.size(); ++i)
+        std::copy(step_snapshot_[i].begin(), step_snapshot_[i].end(), step_params_[i].value);
       st.skipped = why;
     };
     model_.forward_features(mb_features_, mb_ws_);
@@ -281,7 +279,7 @@ void TestTimeLearner::deploy_steps(AdapterUpdate& u) {
     const double kl_to_base = mean_grouped_kl(lp_after_, lp_base_);
     if (!lp_after_.allFinite()) {
       undo("non-finite parameter after the step");
-      deploy_optimiser_->reset();
+      step_optimiser_->reset();
       break;
     }
     if (kl_to_base > d.kl_max) {
@@ -301,20 +299,19 @@ void TestTimeLearner::deploy_steps(AdapterUpdate& u) {
     ++st.epochs;
     u.shift = shift_of(lp_before_, lp_after_, lp_base_, mb_advantage_);
   }
-  st.applied = st.epochs > 0 && st.skipped.empty();
-  if (st.epochs > 0 && !st.skipped.empty()) st.applied = true;  // earlier epochs stand
+  st.applied = st.epochs > 0;  // a later epoch undone leaves the earlier ones standing
   if (st.epochs == 0) u.shift.adapter_norm = adapter_norm(model_);
 }
 
 float TestTimeLearner::step_on_dlogits() {
-  deploy_grad_.set_zero();
-  model_.backward_logits(dlogits_, mb_ws_, deploy_grad_, /*train_base=*/false);
-  for (const auto& p : deploy_params_)
+  step_grad_.set_zero();
+  model_.backward_logits(dlogits_, mb_ws_, step_grad_, /*train_base=*/false);
+  for (const auto& p : step_params_)
     for (size_t i = 0; i < p.size; ++i)
       if (!std::isfinite(p.grad[i])) return std::numeric_limits<float>::quiet_NaN();
   const float norm = policy::clip_grad_norm(
-      deploy_params_, config_.ppo.max_grad_norm > 0 ? config_.ppo.max_grad_norm : std::numeric_limits<float>::infinity());
-  deploy_optimiser_->step();
+      step_params_, config_.ppo.max_grad_norm > 0 ? config_.ppo.max_grad_norm : std::numeric_limits<float>::infinity());
+  step_optimiser_->step();
   return norm;
 }
 
@@ -331,8 +328,8 @@ void TestTimeLearner::entropy_step(AdapterUpdate& u) {
   const Eigen::Index n = mb_features_.rows();
   policy::entropy_backward(mb_ws_.log_probs, kActionDims, policy::Vector::Constant(n, 1.0f / static_cast<float>(n)),
                            dlogits_);
-  for (size_t i = 0; i < deploy_params_.size(); ++i)
-    std::copy(deploy_params_[i].value, deploy_params_[i].value + deploy_params_[i].size, deploy_snapshot_[i].begin());
+  for (size_t i = 0; i < step_params_.size(); ++i)
+    std::copy(step_params_[i].value, step_params_[i].value + step_params_[i].size, step_snapshot_[i].begin());
   const float norm = step_on_dlogits();
   if (std::isnan(norm)) {
     u.stats.skipped = "non-finite gradient";
@@ -340,9 +337,9 @@ void TestTimeLearner::entropy_step(AdapterUpdate& u) {
   }
   model_.forward_features(mb_features_, mb_ws_);
   if (!mb_ws_.log_probs.allFinite()) {
-    for (size_t i = 0; i < deploy_params_.size(); ++i)
-      std::copy(deploy_snapshot_[i].begin(), deploy_snapshot_[i].end(), deploy_params_[i].value);
-    deploy_optimiser_->reset();
+    for (size_t i = 0; i < step_params_.size(); ++i)
+      std::copy(step_snapshot_[i].begin(), step_snapshot_[i].end(), step_params_[i].value);
+    step_optimiser_->reset();
     u.stats.skipped = "non-finite parameter after the step";
     return;
   }

@@ -148,14 +148,14 @@ class TestTimeLearner {
   std::vector<float> current_rows_;   // its fusion rows, flattened
   std::vector<uint8_t> current_tokens_;
   std::vector<double> current_logp_;
-  uint32_t horizon_ = 0, episode_updates_ = 0;
+  uint32_t horizon_ = 0;
   size_t episode_transitions_ = 0;
-  int64_t last_step_ = -1;
   policy::Safetensors trusted_adapter_;
-  policy::CompactVlaGrad deploy_grad_;
-  std::vector<policy::ParamRef> deploy_params_;
-  std::optional<policy::AdamW> deploy_optimiser_;
-  std::vector<std::vector<float>> deploy_snapshot_;
+  // The learner's own gradient step (deploy, entropy minimisation) on the LoRA tensors.
+  policy::CompactVlaGrad step_grad_;
+  std::vector<policy::ParamRef> step_params_;
+  std::optional<policy::AdamW> step_optimiser_;
+  std::vector<std::vector<float>> step_snapshot_;
   policy::VlaWorkspace mb_ws_;
   policy::Matrix mb_features_, dlogits_;
   policy::TokenMatrix mb_tokens_;
