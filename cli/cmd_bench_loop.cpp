@@ -61,6 +61,7 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
   std::vector<learner::AdapterUpdate> updates;
   for (int e = 0; e < episodes; ++e) {
     const auto t0 = Clock::now();
+    double beside_ms = 0;  // spent in the deploy learner
     env.reset("training", static_cast<uint64_t>(e));
     actor.start_episode(static_cast<uint64_t>(e));
     learner.begin_episode(static_cast<uint64_t>(e) + 1, horizon, false);
@@ -80,8 +81,10 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
       ++calls;
       learner.add_observation(e + 1, t, in);
       learner.add_progress({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t), p});
+      const auto side0 = Clock::now();
       deploy.add_observation(e + 1, t, in);
       deploy.add_progress({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t), p});
+      beside_ms += ms_between(side0, Clock::now());
       const auto u0 = Clock::now();
       updates.clear();
       learner.update(updates);
@@ -92,19 +95,24 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
       const auto d0 = Clock::now();
       updates.clear();
       deploy.update(updates);
-      if (!updates.empty() && updates.back().stats.applied) deploy_ms.push_back(ms_between(d0, Clock::now()));
+      const double d_ms = ms_between(d0, Clock::now());
+      beside_ms += d_ms;
+      if (!updates.empty() && updates.back().stats.applied) deploy_ms.push_back(d_ms);
       if (t == horizon) break;
       const policy::ActResult a = actor.act(env.rgb().data(), env.width(), env.height(), proprio.data(),
                                             env.instruction(), t);
       learner.add_action({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t),
                           std::vector<uint8_t>(a.tokens.begin(), a.tokens.end()), a.logp, learner.version()});
+      const auto side1 = Clock::now();
       deploy.add_action({static_cast<uint64_t>(e) + 1, static_cast<uint32_t>(t),
                          std::vector<uint8_t>(a.tokens.begin(), a.tokens.end()), a.logp, learner.version()});
+      beside_ms += ms_between(side1, Clock::now());
       sim::Action action;
       for (int d = 0; d < sim::kActionDims; ++d) action.values[d] = a.action[d];
       env.step(action);
     }
-    episode_s.push_back(ms_between(t0, Clock::now()) / 1000.0);
+    // The loop's own time: the deploy learner beside it is not part of TT-VLA's loop.
+    episode_s.push_back((ms_between(t0, Clock::now()) - beside_ms) / 1000.0);
   }
 
   nlohmann::json j;
