@@ -533,7 +533,7 @@ void run_eval(const EvalOptions& o) {
           args.insert(args.end(), {"--lr", exact(o.lr), "--epochs", std::to_string(o.epochs), "--advantage", o.advantage});
         }
         arm_services.push_back(std::make_unique<ChildProcess>(bin + "/ttvla-learner", args,
-                                                              o.out + "/logs/" + (arm == "ttvla" ? std::string("ttvla") : arm) + "-learner.log"));
+                                                              o.out + "/logs/" + arm + "-learner.log"));
       }
     }
     // The process of a suspect, when this run started it.
@@ -736,7 +736,7 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--deploy-kl-max", D.kl_max, "--arms deploy: bound on KL to the base per step (nats)")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--deploy-guard-z", D.guard_z, "--arms deploy: the rollback margin in standard errors of the difference, where larger than --deploy-guard-margin")->check(CLI::NonNegativeNumber)->capture_default_str();
   cmd->add_option("--deploy-guard-margin", D.guard_margin, "--arms deploy: roll back below the base's mean progress return by this much")->check(CLI::NonNegativeNumber)->capture_default_str();
-  cmd->add_option("--update-interval", o.update_interval, "--arms ttvla: K, steps per update")
+  cmd->add_option("--update-interval", o.update_interval, "--arms ttvla, deploy: K, steps per update")
       ->check(CLI::Range(1, 1024))->capture_default_str();
   cmd->add_option("--suite", o.suite, "suite (training, execution, vision, semantics, unseen) or task id")->capture_default_str();
   cmd->add_option("--trials", o.trials, "episodes per task and arm")->capture_default_str();

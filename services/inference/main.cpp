@@ -10,7 +10,9 @@
 // except in continual mode.
 // Lockstep. While a learner is on the graph (a LoraDelta writer is matched), the action for step
 // t must use adapter version floor(t / K): the service waits for it, bounded by --adapter-wait-ms,
-// and then acts with what it has (logged and counted). In realtime mode it never waits.
+// and then acts with what it has (logged and counted). In a continual episode the count starts
+// after the previous episode's last update (floor(horizon / K) of them), which step 0 waits for.
+// In realtime mode it never waits.
 #include <CLI/CLI.hpp>
 
 #include <chrono>
