@@ -123,6 +123,12 @@ class LearnerService {
                  *learner_.episode(), updates_, learner_.updates_undone() - undone_at_start_, advantages_,
                  st.transitions_joined, st.gaps);
     learner_.end_episode();
+    if (options_.learner.mode == learner::LearnerMode::deploy) {
+      const auto& g = learner_.guard();
+      spdlog::info("deploy: {} episodes in the replay; the base policy's mean progress return {:.3f}, the last "
+                   "window's {:.3f}, {} rollbacks", learner_.replay().episodes().size(), g.base_mean(), g.window_mean(),
+                   g.rollbacks());
+    }
   }
 
   // Counts (and logs the first few of) what the join did not use, by part and verdict.
