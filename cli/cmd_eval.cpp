@@ -616,7 +616,7 @@ void run_eval(const EvalOptions& o) {
         }
         if (update_log)  // one update per K steps, the last after the final step
           rec.updates = update_log->take(rec.episode_id, static_cast<size_t>(o.horizon_steps / o.update_interval),
-                                         std::chrono::seconds(2));
+                                         std::chrono::seconds(5));
         if (!disruption.empty()) rec.finished = false;  // kept, with its reason, as not finished
         successes += rec.success;
         records.push_back(rec);
