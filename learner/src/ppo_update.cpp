@@ -42,14 +42,15 @@ AdvantageMode advantage_mode_from_name(const std::string& name) {
   throw std::invalid_argument("advantage '" + name + "': not one of " + names);
 }
 
-Eigen::VectorXd batch_advantages(const std::vector<Transition>& batch, AdvantageMode mode, const GaeConfig& gae) {
+Eigen::VectorXd batch_advantages(const std::vector<Transition>& batch, AdvantageMode mode, const GaeConfig& gae,
+                                 uint64_t episode_seed) {
   Eigen::VectorXd rewards(static_cast<Eigen::Index>(batch.size()));
   for (size_t i = 0; i < batch.size(); ++i) rewards[static_cast<Eigen::Index>(i)] = batch[i].reward;
   if (mode == AdvantageMode::progress) return rewards;
   if (mode == AdvantageMode::centered) return (rewards.array() - rewards.mean()).matrix();
   if (mode == AdvantageMode::random_sign) {
     for (size_t i = 0; i < batch.size(); ++i) {
-      Rng coin(batch[i].episode_id, 0x5eedc0de00000000ULL | batch[i].step);
+      Rng coin(episode_seed, 0x5eedc0de00000000ULL | batch[i].step);
       if (coin.next_u32() & 1u) rewards[static_cast<Eigen::Index>(i)] = -rewards[static_cast<Eigen::Index>(i)];
     }
     return rewards;
@@ -72,7 +73,7 @@ void PpoUpdater::reset() {
   updates_ = 0;
 }
 
-PpoUpdateStats PpoUpdater::update(const std::vector<Transition>& batch) {
+PpoUpdateStats PpoUpdater::update(const std::vector<Transition>& batch, uint64_t episode_seed) {
   PpoUpdateStats stats;
   if (batch.empty()) {
     stats.skipped = "empty batch";
@@ -81,7 +82,7 @@ PpoUpdateStats PpoUpdater::update(const std::vector<Transition>& batch) {
   Eigen::VectorXd logp_old(static_cast<Eigen::Index>(batch.size()));
   for (size_t i = 0; i < batch.size(); ++i) logp_old[static_cast<Eigen::Index>(i)] = batch[i].logp_old;
   try {
-    stats.advantage = batch_advantages(batch, config_.advantage, config_.gae);
+    stats.advantage = batch_advantages(batch, config_.advantage, config_.gae, episode_seed);
   } catch (const std::invalid_argument& e) {
     stats.skipped = e.what();
     return stats;

@@ -72,12 +72,13 @@ std::vector<std::string> advantage_option_names() {
   return names;
 }
 
-void TestTimeLearner::begin_episode(uint64_t episode_id, uint32_t horizon, bool continual) {
+void TestTimeLearner::begin_episode(uint64_t episode_id, uint32_t horizon, bool continual, uint64_t episode_seed) {
   // deploy: an episode whose last transition never joined enters the replay with what it has.
   if (config_.mode == LearnerMode::deploy && continual && buffer_.episode()) finish_deploy_episode();
   buffer_.begin_episode(episode_id, horizon);
   ppo_model_.clear();
-  ttrl_rng_ = Rng(config_.lora_seed ^ (episode_id * 0x9e3779b97f4a7c15ULL), 0x771);
+  episode_seed_ = episode_seed;
+  ttrl_rng_ = Rng(config_.lora_seed ^ (episode_seed * 0x9e3779b97f4a7c15ULL), 0x771);
   horizon_ = horizon, episode_transitions_ = 0;
   current_ = {};
   current_.episode_id = episode_id;
@@ -138,9 +139,9 @@ void TestTimeLearner::per_episode_update(std::vector<AdapterUpdate>& out) {
       entropy_step(u);
     } else if (config_.ttrl_candidates > 0) {
       candidates_ = ttrl_candidates(batch_, lp_before_, config_.ttrl_candidates, ttrl_rng_);
-      u.stats = updater_.update(candidates_);
+      u.stats = updater_.update(candidates_, episode_seed_);
     } else {
-      u.stats = updater_.update(batch_);
+      u.stats = updater_.update(batch_, episode_seed_);
     }
     if (!u.stats.applied) ++updates_undone_;
     ppo_model_.log_prob(batch_);

@@ -108,10 +108,12 @@ class LearnerService {
     if (learner_.episode()) finish_episode();
     uint32_t horizon = 0;
     bool continual = false;
+    uint64_t seed = episode;  // without its command (not seen yet), the id stands in for the seed
     auto it = commands_by_episode_.find(episode);
-    if (it != commands_by_episode_.end()) horizon = it->second.horizon_steps(), continual = it->second.continual();
+    if (it != commands_by_episode_.end())
+      horizon = it->second.horizon_steps(), continual = it->second.continual(), seed = it->second.seed();
     commands_by_episode_.erase(commands_by_episode_.begin(), commands_by_episode_.upper_bound(episode));
-    learner_.begin_episode(episode, horizon, continual);
+    learner_.begin_episode(episode, horizon, continual, seed);
     ++episodes_;
     advantages_ = 0, updates_ = 0, undone_at_start_ = learner_.updates_undone();
     return true;

@@ -125,16 +125,17 @@ TEST(PpoUpdate, CenteredAdvantagesSubtractTheBatchMeanReward) {
 }
 
 // The control keeps TT-VLA's step sizes and throws away its direction: |adv| = |r|, the sign a
-// function of (episode, step) alone, both signs common.
+// function of (episode seed, step) alone, both signs common; another seed draws other signs.
 TEST(PpoUpdate, RandomSignAdvantagesKeepTheMagnitudesAndRepeat) {
   Categorical model(2);
   std::vector<int> actions(64, 0);
   std::vector<double> rewards(64);
   for (size_t i = 0; i < rewards.size(); ++i) rewards[i] = 0.01 * static_cast<double>(i + 1);
   const auto batch = batch_for(model, actions, rewards);
-  const Eigen::VectorXd a = batch_advantages(batch, AdvantageMode::random_sign, GaeConfig{});
-  const Eigen::VectorXd again = batch_advantages(batch, AdvantageMode::random_sign, GaeConfig{});
+  const Eigen::VectorXd a = batch_advantages(batch, AdvantageMode::random_sign, GaeConfig{}, 7);
+  const Eigen::VectorXd again = batch_advantages(batch, AdvantageMode::random_sign, GaeConfig{}, 7);
   EXPECT_EQ(a, again);
+  EXPECT_NE(a, batch_advantages(batch, AdvantageMode::random_sign, GaeConfig{}, 8));
   int negative = 0;
   for (Eigen::Index i = 0; i < a.size(); ++i) {
     EXPECT_DOUBLE_EQ(std::abs(a[i]), rewards[static_cast<size_t>(i)]);

@@ -34,7 +34,7 @@ class PpoModel {
 
 // progress: adv_t = r_t (TT-VLA); centered: r_t minus the batch's mean reward (a per-update
 // baseline, still value-free: an ablation); gae: value-free truncated GAE over the batch;
-// random_sign: +-r_t, the sign drawn from (episode id, step) — steps as large as TT-VLA's in a
+// random_sign: +-r_t, the sign drawn from (episode seed, step) — steps as large as TT-VLA's in a
 // direction that carries no information (a control for what the updates' direction is worth).
 enum class AdvantageMode { progress, centered, gae, random_sign };
 
@@ -63,7 +63,9 @@ class PpoUpdater {
   // Throws std::invalid_argument on a bad config.
   PpoUpdater(PpoModel& model, PpoUpdateConfig config);
 
-  PpoUpdateStats update(const std::vector<Transition>& batch);
+  // `episode_seed`: the episode's seed (EpisodeCommand.seed), which random_sign's draws come
+  // from, so that a run repeats whatever ids its episodes had.
+  PpoUpdateStats update(const std::vector<Transition>& batch, uint64_t episode_seed = 0);
   // The optimiser's moments and step count back to zero (per-episode reset; resetting the
   // adapter itself is the model owner's job).
   void reset();
@@ -86,6 +88,7 @@ const std::vector<std::pair<std::string, AdvantageMode>>& advantage_modes();
 AdvantageMode advantage_mode_from_name(const std::string& name);
 
 // Advantages for a batch in step order (see AdvantageMode).
-Eigen::VectorXd batch_advantages(const std::vector<Transition>& batch, AdvantageMode mode, const GaeConfig& gae);
+Eigen::VectorXd batch_advantages(const std::vector<Transition>& batch, AdvantageMode mode, const GaeConfig& gae,
+                                 uint64_t episode_seed = 0);
 
 }  // namespace ttvla::learner

@@ -85,8 +85,10 @@ class TestTimeLearner {
   const TestTimeLearnerConfig& config() const { return config_; }
   const policy::CompactVla& model() const { return model_; }
 
-  // Starts an episode (the current one ends). Unless continual, back to the base adapter.
-  void begin_episode(uint64_t episode_id, uint32_t horizon, bool continual);
+  // Starts an episode (the current one ends). Unless continual, back to the base adapter. The
+  // episode's seed (EpisodeCommand.seed) seeds its draws (TTRL's candidates, random-sign's coins):
+  // episode ids differ from run to run, seeds do not.
+  void begin_episode(uint64_t episode_id, uint32_t horizon, bool continual, uint64_t episode_seed = 0);
   void end_episode();
   std::optional<uint64_t> episode() const { return buffer_.episode(); }
   bool is_old_episode(uint64_t episode_id) const { return buffer_.is_old_episode(episode_id); }
@@ -135,7 +137,8 @@ class TestTimeLearner {
   VlaPpoModel ppo_model_;
   PpoUpdater updater_;
   std::vector<Transition> batch_, candidates_;
-  Rng ttrl_rng_{0};  // reseeded per episode from lora_seed and the episode id
+  Rng ttrl_rng_{0};  // reseeded per episode from lora_seed and the episode's seed
+  uint64_t episode_seed_ = 0;
   uint32_t version_ = 0;
   uint64_t updates_undone_ = 0;
   policy::Matrix lp_before_, lp_after_, lp_base_;
