@@ -36,6 +36,7 @@ struct Options {
   std::string mode = "ttvla";
   std::string credit = "step";
   std::string diagnostics;  // JSON lines file, one per update; empty: none
+  int command_wait_ms = 2000;  // longest wait for a new episode's command
 };
 
 class LearnerService {
@@ -108,8 +109,21 @@ class LearnerService {
     if (learner_.episode()) finish_episode();
     uint32_t horizon = 0;
     bool continual = false;
-    uint64_t seed = episode;  // without its command (not seen yet), the id stands in for the seed
+    uint64_t seed = episode;  // without its command, the id stands in for the seed
+    // The command comes from the evaluator, the first data of its episode from other participants:
+    // those can arrive first. Without the command a continual episode would reset the adapter and
+    // count its versions from 0, which the inference service would wait for in vain; so wait for
+    // it, bounded, as the inference service does.
     auto it = commands_by_episode_.find(episode);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(options_.command_wait_ms);
+    while (it == commands_by_episode_.end() && std::chrono::steady_clock::now() < deadline && !shutdown_requested()) {
+      msg::EpisodeCommand c;
+      if (commands_.take(c, std::chrono::milliseconds(20)) && c.kind() == msg::START) commands_by_episode_[c.episode_id()] = c;
+      it = commands_by_episode_.find(episode);
+    }
+    if (it == commands_by_episode_.end())
+      spdlog::warn("episode {}: no EpisodeCommand within {} ms; starting it as a new, non-continual episode", episode,
+                   options_.command_wait_ms);
     if (it != commands_by_episode_.end())
       horizon = it->second.horizon_steps(), continual = it->second.continual(), seed = it->second.seed();
     commands_by_episode_.erase(commands_by_episode_.begin(), commands_by_episode_.upper_bound(episode));
@@ -279,6 +293,9 @@ int main(int argc, char** argv) {
   app.add_option("--guard-window", D.guard_window, "deploy: episodes in the guard's rolling window")->capture_default_str()->check(CLI::Range(1, 1000));
   app.add_option("--guard-z", D.guard_z, "deploy: the rollback margin in standard errors of the difference of the two means, where larger than --guard-margin")->capture_default_str()->check(CLI::NonNegativeNumber);
   app.add_option("--guard-margin", D.guard_margin, "deploy: roll back when the window's mean progress return is this far below the base's")->capture_default_str()->check(CLI::NonNegativeNumber);
+  app.add_option("--command-wait-ms", o.command_wait_ms, "longest wait for a new episode's EpisodeCommand")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 60000));
   app.add_option("--diagnostics", o.diagnostics, "append one JSON line per update (statistics, KL to the base, entropy) to this file");
   app.add_option("--lora-layers", o.lora_layers, "adapted layers (must match the inference service)")->capture_default_str();
   app.add_option("--lora-rank", L.lora.config.rank, "LoRA rank")->capture_default_str()->check(CLI::PositiveNumber);
