@@ -7,7 +7,8 @@
 #   - calib_shift-to-go:    deploy with --deploy-credit to-go on the same seeds;
 #   - calib_shift-ttvla:    ttvla (the paper's per-episode learner at its settings), seeds 0..199;
 #   - calib_shift-entropy:  the Tent-style baseline (--advantage entropy), seeds 0..199;
-# each of the last three paired with the first folder's baseline episodes, copied in (lockstep
+#   - calib_shift-learned:  deploy with the learned progress estimator, seeds 0..199;
+# each of the last four paired with the first folder's baseline episodes, copied in (lockstep
 # episodes are deterministic). Every run resumes, so the script can be stopped and started again;
 # a resumed run that finds every episode on record writes its folder's report again.
 # Usage: scripts/adaptation.sh [OUT]
@@ -36,4 +37,7 @@ with_baseline "$out/calib_shift-ttvla" 200
 "$bin" eval "${control[@]}" --arms baseline,ttvla --trials 200 --out "$out/calib_shift-ttvla"
 with_baseline "$out/calib_shift-entropy" 200
 "$bin" eval "${control[@]}" --arms baseline,ttvla --advantage entropy --trials 200 --out "$out/calib_shift-entropy"
+with_baseline "$out/calib_shift-learned" 200
+"$bin" eval --policy vla --suite calib_shift --seed 0 --estimator learned --resume --arms baseline,deploy --trials 200 \
+  --out "$out/calib_shift-learned"
 echo "results: $out/calib_shift*/results.md (learning curves, second-half comparisons), kl.png"
