@@ -37,7 +37,7 @@ void EpisodeReplay::recompute_advantages() {
   for (const auto& e : episodes_) longest = std::max(longest, e.steps());
   std::vector<double> sum(longest, 0.0);
   std::vector<int> count(longest, 0);
-  auto to_go = [this](const ReplayEpisode& e, size_t t) {
+  auto credited = [this](const ReplayEpisode& e, size_t t) {  // what step t is credited with
     switch (config_.credit) {
       case Credit::episode: return e.progress.back() - e.progress.front();
       case Credit::to_go: return e.progress.back() - e.progress[t];
@@ -46,13 +46,13 @@ void EpisodeReplay::recompute_advantages() {
     return e.progress[t + 1] - e.progress[t];
   };
   for (const auto& e : episodes_)
-    for (size_t t = 0; t < e.steps(); ++t) sum[t] += to_go(e, t), ++count[t];
+    for (size_t t = 0; t < e.steps(); ++t) sum[t] += credited(e, t), ++count[t];
   double sq = 0.0;
   size_t n = 0;
   for (auto& e : episodes_) {
     e.advantage.resize(static_cast<Eigen::Index>(e.steps()));
     for (size_t t = 0; t < e.steps(); ++t) {
-      const double centred = to_go(e, t) - sum[t] / count[t];
+      const double centred = credited(e, t) - sum[t] / count[t];
       e.advantage[static_cast<Eigen::Index>(t)] = centred;
       sq += centred * centred, ++n;
     }
