@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <thread>
 
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/policy/model.h"
@@ -224,4 +225,58 @@ TEST_F(TtvlaLoop, LearnedEstimatorScoresEachFrameOnceAndRepeats) {
   EXPECT_TRUE(reward.wait_for_log("its episode has ended", 10s)) << reward.log();
   ASSERT_TRUE(run_episode(commands, actions, statuses, 33, 6, horizon).finished);
   EXPECT_GE(scores(33)[horizon], 0.0f) << "the service stopped scoring\n" << reward.log();
+}
+
+// The first data of a continual episode can reach the learner before the evaluator's command for
+// it (other writers, other paths). The learner waits for the command: the episode keeps the
+// adapter and its versions count on (3, 4 after an episode of two updates), where it used to start
+// afresh at 1 and leave the inference service waiting for versions that never came.
+TEST_F(TtvlaLoop, AContinualEpisodeWhoseDataComesBeforeItsCommandKeepsCountingVersions) {
+  using ttvla::testing::Service;
+  Service learner("ttvla-learner", {"--weights", weights_, "--lora-rank", "4"}, (dir_ / "learner.log").string());
+  ttvla::dds::Participant participant({.name = "test-loop"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Writer<msg::Observation> observations(participant);
+  ttvla::dds::Writer<msg::Action> actions(participant);
+  ttvla::dds::Writer<msg::Progress> progress(participant);
+  ttvla::dds::Reader<msg::LoraDelta> deltas(participant);
+  ASSERT_TRUE(learner.wait_for_log("ready on domain", 60s)) << learner.log();
+  // Each side sees only its own half of a match: these writers must have matched the learner too.
+  ASSERT_TRUE(commands.wait_for_matched(1, 30s) && observations.wait_for_matched(1, 30s) &&
+              actions.wait_for_matched(1, 30s) && progress.wait_for_matched(1, 30s) && deltas.wait_for_matched(1, 30s));
+  const uint32_t horizon = 16;  // two updates of K = 8
+  auto feed = [&](uint64_t id, bool continual, bool command_late) {
+    msg::EpisodeCommand c = ttvla::testing::start_command(id, "training", id, horizon);
+    c.continual(continual);
+    if (!command_late) ASSERT_TRUE(commands.write(c));
+    for (uint32_t t = 0; t <= horizon; ++t) {
+      // Paced as a lockstep loop is: the topics keep the last 8 frames, not a burst of 17.
+      std::this_thread::sleep_for(30ms);
+      ASSERT_TRUE(observations.write(ttvla::testing::observation(id, t, 32, 24)));
+      if (command_late && t == 0) {
+        std::this_thread::sleep_for(300ms);
+        ASSERT_TRUE(commands.write(c));
+      }
+      auto p = ttvla::dds::make_sample<msg::Progress>();
+      p.episode_id(id), p.step(t), p.progress(0.05f * static_cast<float>(t % 7)), p.estimator("test");
+      ASSERT_TRUE(progress.write(p));
+      if (t == horizon) break;
+      auto a = ttvla::dds::make_sample<msg::Action>();
+      a.episode_id(id), a.step(t), a.logp(-30.0f), a.adapter_version(t / 8);
+      for (int d = 0; d < 7; ++d) a.tokens()[d] = static_cast<uint8_t>(100 + t + d);
+      ASSERT_TRUE(actions.write(a));
+    }
+  };
+  // The version of `id`'s last adapter (after its step horizon - 1), or 0 if none came.
+  auto last_version = [&](uint64_t id) {
+    msg::LoraDelta d;
+    const auto deadline = std::chrono::steady_clock::now() + 20s;
+    while (std::chrono::steady_clock::now() < deadline)
+      if (deltas.take(d, 100ms) && d.episode_id() == id && d.after_step() == horizon - 1) return d.version();
+    return 0u;
+  };
+  feed(1, false, false);
+  EXPECT_EQ(last_version(1), 2u) << learner.log();
+  feed(2, true, /*command_late=*/true);
+  EXPECT_EQ(last_version(2), 4u) << learner.log();
 }
