@@ -1,4 +1,4 @@
-// `ttvla`: the command line of the project (DESIGN section 9).
+// `ttvla`: the command line of the project (README, "The `ttvla` command").
 #include <malloc.h>
 
 #include <cstdio>

@@ -11,7 +11,7 @@
 // second object and a second receptacle on the 8 x 8 grid), ring (Obj. Pos.: border ring, unseen
 // yaws).
 //
-// Layouts follow DESIGN.md section 4 and the task suite's rules (sim/tasks.yaml): a 6 x 6 grid at
+// Layouts follow the task suite's rules (sim/tasks.yaml, sim/README.md): a 6 x 6 grid at
 // 3 cm pitch (8 x 8 over +-10.5 cm with two receptacles or the ring), objects >= 7 cm apart and
 // clear of receptacle rims, yaws {0, 45, 90, 135} deg; Obj. Rep. teleports at step 5. Success is
 // PhysicsWorld::object_placed_on at the final step (the cell's test).

@@ -3,7 +3,7 @@
 // on the palm and is servoed to its centre; finger B slides on A and carries the grip motor),
 // objects as dynamic primitives, receptacles as static geoms, the table as the plane z = 0.
 //
-// Settings that were measured to hold friction grasps (DESIGN.md section 10): dWorldStep (not
+// Settings that were measured to hold friction grasps (ttvla-physics-trials, tools/physics_trials.cpp, checks the grasps they give): dWorldStep (not
 // QuickStep), mu 1.5 with dContactApprox1, soft CFM 1e-4 / ERP 0.2, a few contacts per pair,
 // no bounce, rolling friction on object-support contacts.
 #include "ttvla/sim/physics.h"
@@ -48,7 +48,7 @@ constexpr double kMaxYawFromRadialRad = 2.2;  // keeps the wrist-rotate joint in
 // Grasp detection.
 constexpr double kGraspForceFraction = 0.25;  // each finger pushes >= this * grip force
 constexpr double kGraspMinOpeningM = 0.002;   // a jaw closed on nothing is not a grasp
-// Success test (DESIGN.md section 4).
+// Success test (sim/README.md, "Success").
 constexpr double kSuccessXyMarginM = 0.01;
 constexpr double kSuccessMaxHeightM = 0.05;
 

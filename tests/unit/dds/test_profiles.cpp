@@ -1,4 +1,4 @@
-// deploy/ttvla_profiles.xml against the topic contract (DESIGN section 3): transports, lease, and
+// deploy/ttvla_profiles.xml against the topic contract (common/dds/include/ttvla/dds/topics.h): transports, lease, and
 // the same reliability/durability/history on the writer and reader side of every topic; plus the
 // profile-file and environment resolution of Participant.
 #include <gtest/gtest.h>
@@ -34,7 +34,7 @@ struct Expected {
   int32_t depth;
 };
 
-// DESIGN section 3, as the XML must implement it.
+// The contract of topics.h, as the XML must implement it.
 const Expected kTopics[] = {
     {profile::kObservationLockstep, fdds::RELIABLE_RELIABILITY_QOS, fdds::VOLATILE_DURABILITY_QOS, 8},
     {profile::kObservationRealtime, fdds::BEST_EFFORT_RELIABILITY_QOS, fdds::VOLATILE_DURABILITY_QOS, 1},

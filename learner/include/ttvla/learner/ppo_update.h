@@ -1,4 +1,4 @@
-// One test-time PPO update (TT-VLA, DESIGN section 6) on any differentiable policy: advantages
+// One test-time PPO update (TT-VLA; docs/ADAPTATION.md) on any differentiable policy: advantages
 // from the batch's rewards (raw progress differences, or value-free truncated GAE for the
 // ablation), the clipped value-free objective, global-norm gradient clipping and AdamW on the
 // trainable (LoRA) tensors. A batch that yields a non-finite log-probability, gradient or

@@ -1,6 +1,6 @@
 // The cell as one environment: a task episode sampled from (task, seed), ODE physics, the
-// OSMesa camera frame with the task's visual perturbations, and the success test of DESIGN
-// section 4. This is the pure core the ttvla-sim service wraps; it knows nothing of policies or DDS.
+// OSMesa camera frame with the task's visual perturbations, and the success test of
+// sim/README.md. This is the pure core the ttvla-sim service wraps; it knows nothing of policies or DDS.
 //
 // Lifecycle: construct once (loads meshes/textures, creates the GL context), then for each
 // episode reset(task, seed) and step(action) until done(). Buffers are allocated at start-up.

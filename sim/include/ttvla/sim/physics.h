@@ -115,7 +115,7 @@ class PhysicsWorld {
   bool object_grasped(int object) const;
   // Smaller of the two fingers' normal contact forces on the object in the last substep.
   double object_grip_force_n(int object) const;
-  // The cell's success test (DESIGN section 4), with the measured quantities.
+  // The cell's success test (sim/README.md, "Success"), with the measured quantities.
   SuccessCheck check_placement(int object, int receptacle) const;
   bool object_placed_on(int object, int receptacle) const { return check_placement(object, receptacle).success; }
   // Top surface height of a receptacle (its placing surface).

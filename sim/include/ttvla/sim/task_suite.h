@@ -1,5 +1,5 @@
 // The task suite as data: the training setting and the 15 unseen tasks of TT-VLA / RL4VLA
-// (DESIGN section 4), loaded from sim/tasks.yaml, and the seeded sampling of one episode's
+// (sim/README.md), loaded from sim/tasks.yaml, and the seeded sampling of one episode's
 // scene from a task. Nothing here simulates or renders; env.h does.
 #pragma once
 

@@ -1,4 +1,4 @@
-// Typed DDS endpoints over the topics of the contract (DESIGN section 3): Writer<T> and Reader<T>
+// Typed DDS endpoints over the topics of the contract (idl/ttvla.idl): Writer<T> and Reader<T>
 // for T in ttvla::msg {Observation, Action, Progress, LoraDelta, EpisodeCommand, EpisodeStatus,
 // SimState}. QoS comes from the XML profile of the topic (both sides), every sample is validated
 // (validate.h) on both sides, and invalid incoming samples are counted per reason, logged (the

@@ -1,5 +1,5 @@
 // The topic contract in code: topic names, QoS profile names (deploy/ttvla_profiles.xml) and the
-// default topic/profile of each message type (DESIGN section 3). Message types are generated from
+// default topic/profile of each message type (the contract: idl/ttvla.idl, README "Services and topics"). Message types are generated from
 // idl/ttvla.idl into <ttvla/msg/ttvla.h>.
 #pragma once
 
