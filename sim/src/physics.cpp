@@ -3,9 +3,9 @@
 // on the palm and is servoed to its centre; finger B slides on A and carries the grip motor),
 // objects as dynamic primitives, receptacles as static geoms, the table as the plane z = 0.
 //
-// Settings that were measured to hold friction grasps (ttvla-physics-trials, tools/physics_trials.cpp, checks the grasps they give): dWorldStep (not
-// QuickStep), mu 1.5 with dContactApprox1, soft CFM 1e-4 / ERP 0.2, a few contacts per pair,
-// no bounce, rolling friction on object-support contacts.
+// Settings that were measured to hold friction grasps (ttvla-physics-trials checks the grasps
+// they give): dWorldStep (not QuickStep), mu 1.5 with dContactApprox1, soft CFM 1e-4 / ERP 0.2,
+// a few contacts per pair, no bounce, rolling friction on object-support contacts.
 #include "ttvla/sim/physics.h"
 
 #include <ode/ode.h>
