@@ -70,7 +70,7 @@ struct EvalOptions {
   struct Deploy {
     learner::DeployConfig config;  // its defaults are the learner's
     int epochs = 1;
-    std::string credit = "step";
+    std::string credit = learner::credit_name(config.credit);
     // As ttvla-learner arguments; also what the workers of --workers pass on.
     std::vector<std::string> learner_args() const {
       const auto& c = config;
@@ -727,7 +727,7 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--deploy-lr", D.lr, "--arms deploy: the learner's AdamW learning rate")->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--deploy-epochs", o.deploy.epochs, "--arms deploy: minibatch steps per update")->check(CLI::Range(1, 64))->capture_default_str();
   cmd->add_option("--deploy-credit", o.deploy.credit, "--arms deploy: to-go (progress still to come from each step), episode (its return) or step (r_t), against the replay's mean at that step")
-      ->check(CLI::IsMember({"to-go", "episode", "step"}))->capture_default_str();
+      ->check(CLI::IsMember(learner::credit_names()))->capture_default_str();
   cmd->add_option("--deploy-replay-episodes", D.replay_episodes, "--arms deploy: finished episodes in the replay")->check(CLI::Range(1, 1000))->capture_default_str();
   cmd->add_option("--deploy-minibatch", D.minibatch, "--arms deploy: transitions per step")->check(CLI::Range(1, 4096))->capture_default_str();
   cmd->add_option("--deploy-warmup-episodes", D.warmup_episodes, "--arms deploy: episodes with the base policy first")->check(CLI::Range(0, 1000))->capture_default_str();

@@ -10,10 +10,17 @@
 
 namespace ttvla::learner {
 
+const std::vector<std::string>& credit_names() {
+  static const std::vector<std::string> names = {"episode", "to-go", "step"};  // Credit's order
+  return names;
+}
+
+std::string credit_name(Credit credit) { return credit_names()[static_cast<size_t>(credit)]; }
+
 Credit credit_from_name(const std::string& name) {
-  if (name == "episode") return Credit::episode;
-  if (name == "to-go") return Credit::to_go;
-  if (name == "step") return Credit::step;
+  const auto& names = credit_names();
+  for (size_t i = 0; i < names.size(); ++i)
+    if (names[i] == name) return static_cast<Credit>(i);
   throw std::invalid_argument("credit '" + name + "': not one of episode, to-go, step");
 }
 

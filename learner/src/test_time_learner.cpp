@@ -159,7 +159,7 @@ void TestTimeLearner::per_episode_update(std::vector<AdapterUpdate>& out) {
 void TestTimeLearner::deploy_update(std::vector<AdapterUpdate>& out) {
   if (buffer_.pop_all(ready_) == 0) return;
   const Eigen::Index width = model_.fusion_features();
-  std::string guard_event;
+  GuardEvent event;
   for (const Transition& t : ready_) {
     const auto row = ppo_model_.feature_row(t.observation);
     current_rows_.insert(current_rows_.end(), row.data(), row.data() + width);
@@ -169,30 +169,31 @@ void TestTimeLearner::deploy_update(std::vector<AdapterUpdate>& out) {
     current_.progress.push_back(t.next_progress);  // after a gap (a transition never joined) indices run one behind the steps
     ++episode_transitions_;
     // The episode's last transition: it enters the replay before the update it completes.
-    if (horizon_ > 0 && t.step + 1 == horizon_) guard_event = finish_deploy_episode();
+    if (horizon_ > 0 && t.step + 1 == horizon_) event = finish_deploy_episode();
     // One update per K joined transitions, as TT-VLA's cadence (the inference service waits for it).
     if (episode_transitions_ % config_.buffer.batch_size == 0) {
       AdapterUpdate u;
       u.version = ++version_;
       u.episode_id = t.episode_id;
       u.after_step = t.step;
-      if (guard_event.rfind("rolled back", 0) == 0)
+      if (event.rolled_back) {
+        u.held = true;
         u.stats.skipped = "rolled back: the restored adapter is published as it is";
-      else
+      } else {
         deploy_steps(u);
-      if (!u.stats.applied && u.stats.skipped.rfind("warm-up", 0) != 0 && u.stats.skipped.rfind("rolled back", 0) != 0)
-        ++updates_undone_;
-      if (!u.stats.applied) u.shift.adapter_norm = adapter_norm(model_);
-      u.guard = std::move(guard_event);
-      guard_event.clear();
+      }
+      if (!u.stats.applied && !u.held) ++updates_undone_;
+      if (u.stats.epochs == 0) u.shift.adapter_norm = adapter_norm(model_);  // no step: only the adapter to report
+      u.guard = std::move(event.text);
+      event = {};
       u.adapter = model_.export_adapter(base_model_id_);
       out.push_back(std::move(u));
     }
   }
 }
 
-std::string TestTimeLearner::finish_deploy_episode() {
-  if (current_logp_.empty()) return "";
+TestTimeLearner::GuardEvent TestTimeLearner::finish_deploy_episode() {
+  if (current_logp_.empty()) return {};
   const Eigen::Index n = static_cast<Eigen::Index>(current_logp_.size()), width = model_.fusion_features();
   ReplayEpisode& e = current_;
   e.features = Eigen::Map<const policy::Matrix>(current_rows_.data(), n, width);
@@ -211,24 +212,24 @@ std::string TestTimeLearner::finish_deploy_episode() {
   switch (guard_.after_episode(ret)) {
     case DeployGuard::Decision::warm_up:
       std::snprintf(line, sizeof line, "warm-up episode: progress return %.3f with the base policy", ret);
-      return line;
-    case DeployGuard::Decision::keep: return "";
+      return {false, line};
+    case DeployGuard::Decision::keep: return {};
     case DeployGuard::Decision::trust:
       trusted_adapter_ = model_.export_adapter(base_model_id_);
-      return "";
+      return {};
     case DeployGuard::Decision::roll_back:
       model_.import_adapter(trusted_adapter_, "the last trusted adapter", base_model_id_);
       step_optimiser_->reset();
-      return "rolled back to the last trusted adapter: " + guard_.reason();
+      return {true, "rolled back to the last trusted adapter: " + guard_.reason()};
   }
-  return "";
+  return {};
 }
 
 void TestTimeLearner::deploy_steps(AdapterUpdate& u) {
   PpoUpdateStats& st = u.stats;
   if (!guard_.learning() || replay_.empty()) {
     st.skipped = replay_.empty() ? "warm-up: no completed episode yet" : "warm-up: measuring the base policy";
-    u.shift.adapter_norm = adapter_norm(model_);
+    u.held = true;
     return;
   }
   const DeployConfig& d = config_.deploy;
@@ -301,7 +302,6 @@ void TestTimeLearner::deploy_steps(AdapterUpdate& u) {
     u.shift = shift_of(lp_before_, lp_after_, lp_base_, mb_advantage_);
   }
   st.applied = st.epochs > 0;  // a later epoch undone leaves the earlier ones standing
-  if (st.epochs == 0) u.shift.adapter_norm = adapter_norm(model_);
 }
 
 float TestTimeLearner::step_on_dlogits() {

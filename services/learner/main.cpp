@@ -34,7 +34,7 @@ struct Options {
   std::string lora_layers = "fc1,fc2,head";
   std::string advantage = "progress";
   std::string mode = "ttvla";
-  std::string credit = "step";
+  std::string credit = learner::credit_name(learner::DeployConfig{}.credit);
   std::string diagnostics;  // JSON lines file, one per update; empty: none
   int command_wait_ms = 2000;  // longest wait for a new episode's command
 };
@@ -183,9 +183,8 @@ class LearnerService {
     for (const learner::AdapterUpdate& u : updates_out_) {
       ++updates_;
       advantages_ += u.stats.advantage.sum();
-      // Not undone: the deploy learner's warm-up and its guard's rollbacks (logged below).
-      const bool by_design = u.stats.skipped.rfind("warm-up", 0) == 0 || u.stats.skipped.rfind("rolled back", 0) == 0;
-      if (!u.stats.applied && !by_design && learner_.updates_undone() <= 5)
+      // Held updates (the deploy learner's warm-up, its guard's rollbacks: logged below) were not undone.
+      if (!u.stats.applied && !u.held && learner_.updates_undone() <= 5)
         spdlog::warn("episode {}: update {} undone ({}); republishing the previous adapter", u.episode_id, u.version,
                      u.stats.skipped);
       if (!u.guard.empty()) spdlog::info("episode {}: guard: {}", u.episode_id, u.guard);
@@ -284,7 +283,7 @@ int main(int argc, char** argv) {
   app.add_option("--credit", o.credit, "deploy: advantage of a step, to-go (progress still to come), episode (the episode's return) "
                                       "or step (r_t), each against the replay's mean at that step")
       ->capture_default_str()
-      ->check(CLI::IsMember({"to-go", "episode", "step"}));
+      ->check(CLI::IsMember(learner::credit_names()));
   app.add_option("--replay-episodes", D.replay_episodes, "deploy: finished episodes kept")->capture_default_str()->check(CLI::Range(1, 1000));
   app.add_option("--minibatch", D.minibatch, "deploy: transitions per gradient step")->capture_default_str()->check(CLI::Range(1, 4096));
   app.add_option("--kl-coef", D.kl_coef, "deploy: beta of the KL(adapted || base) penalty")->capture_default_str()->check(CLI::NonNegativeNumber);

@@ -27,7 +27,10 @@ namespace ttvla::learner {
 // return (every step the same), the return still to come from each step, or the one-step
 // progress difference r_t (TT-VLA's reward).
 enum class Credit { episode, to_go, step };
-// "episode", "to-go", "step"; else std::invalid_argument naming them.
+// The names `--credit` takes ("episode", "to-go", "step"), a credit's name, and the credit of a
+// name (std::invalid_argument naming the choices for any other).
+const std::vector<std::string>& credit_names();
+std::string credit_name(Credit credit);
 Credit credit_from_name(const std::string& name);
 
 struct DeployConfig {

@@ -69,6 +69,9 @@ struct AdapterUpdate {
   uint64_t episode_id = 0;
   uint32_t after_step = 0;
   PpoUpdateStats stats;          // stats.applied false: the step was undone (the adapter is unchanged)
+  // deploy: no step by design, not undone: the guard's warm-up, or the adapter a rollback
+  // restored, published as it is (stats.skipped says which).
+  bool held = false;
   PolicyShift shift;             // how far this update moved the policy
   std::string guard;             // deploy: what the guard did at this update ("" if nothing)
   policy::Safetensors adapter;   // export_adapter() after the update (always finite)
@@ -123,8 +126,12 @@ class TestTimeLearner {
   // or NaN (and no step) for a non-finite gradient.
   float step_on_dlogits();
   void gather_features(const std::vector<Transition>& batch);  // their fusion rows into mb_features_
-  // deploy: the current episode enters the replay and the guard judges it; returns what it did.
-  std::string finish_deploy_episode();
+  // deploy: the current episode enters the replay and the guard judges it.
+  struct GuardEvent {
+    bool rolled_back = false;
+    std::string text;  // for AdapterUpdate::guard; "" if there is nothing to say
+  };
+  GuardEvent finish_deploy_episode();
   PolicyShift shift_of(const policy::Matrix& before, const policy::Matrix& after, const policy::Matrix& base,
                        const Eigen::VectorXd& advantage) const;
 
