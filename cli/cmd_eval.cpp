@@ -100,9 +100,19 @@ std::string episodes_path(const EvalOptions& o) {
   return path;
 }
 
-// The shard that runs (task, trial), all arms of it: its index modulo the shard count.
-int shard_of(size_t task_index, uint64_t trial, int trials, int shards) {
-  return static_cast<int>((task_index * static_cast<size_t>(trials) + trial) % static_cast<size_t>(shards));
+// Whether an arm of the run keeps its adapter from one episode of a task to the next (deploy;
+// ttvla with --continual): then a task's episodes must all run in one shard, in seed order, or
+// each shard's learner would see a fraction of the task.
+bool carries_adapter(const EvalOptions& o) {
+  const std::string arms = "," + o.arms + ",";
+  return arms.find(",deploy,") != std::string::npos || (o.continual && arms.find(",ttvla,") != std::string::npos);
+}
+
+// The shard that runs (task, trial), all arms of it: the (task, trial) index modulo the shard
+// count, or the task's index when an arm carries its adapter across the task's episodes.
+int shard_of(const EvalOptions& o, size_t task_index, uint64_t trial, int shards) {
+  const size_t index = carries_adapter(o) ? task_index : task_index * static_cast<size_t>(o.trials) + trial;
+  return static_cast<int>(index % static_cast<size_t>(shards));
 }
 
 // The options as `ttvla eval` arguments, for the worker processes of --workers (all but --out,
@@ -417,9 +427,11 @@ void run_eval(const EvalOptions& o) {
   for (const auto& r : records) on_record.insert(key_of(r));
   if (o.resume) std::fprintf(stderr, "resuming: %zu episodes on record in %s\n", records.size(), log_path.c_str());
   std::ofstream episodes_log(log_path, std::ios::app);
-  // This shard's (task, trial) indices are those equal to shard_index modulo shard_count; every arm runs each.
-  const int total = static_cast<int>(arms.size()) *
-                    ((static_cast<int>(tasks.size()) * o.trials + o.shard_count - 1 - o.shard_index) / o.shard_count);
+  int shard_episodes = 0;  // per arm
+  for (size_t task_index = 0; task_index < tasks.size(); ++task_index)
+    for (int trial = 0; trial < o.trials; ++trial)
+      shard_episodes += shard_of(o, task_index, static_cast<uint64_t>(trial), o.shard_count) == o.shard_index;
+  const int total = static_cast<int>(arms.size()) * shard_episodes;
   ProgressBar bar("episodes", total);
   // Episode ids are unique per run (time-based prefix), so a sim never mistakes a new run's
   // episode for one it already ran.
@@ -601,7 +613,7 @@ void run_eval(const EvalOptions& o) {
         const std::string& task = tasks[task_index];
         if (shutdown_requested()) throw std::runtime_error("interrupted; finished episodes are in " + o.out + "/episodes.jsonl");
         // --workers: this worker's share; every arm of a (task, trial) runs in the same worker.
-        if (shard_of(task_index, static_cast<uint64_t>(trial), o.trials, o.shard_count) != o.shard_index) continue;
+        if (shard_of(o, task_index, static_cast<uint64_t>(trial), o.shard_count) != o.shard_index) continue;
         const uint64_t seed = o.seed + static_cast<uint64_t>(trial);
         if (on_record.count({task, arm, seed})) continue;
         // --continual: every episode of the task after the first this run starts keeps the adapter.
@@ -650,7 +662,7 @@ void run_eval_workers(const EvalOptions& o) {
     for (const auto& r : read_episode_records(merged_path)) {
       const auto task = std::find(tasks.begin(), tasks.end(), r.task);
       if (task == tasks.end() || r.seed < o.seed || r.seed >= o.seed + static_cast<uint64_t>(o.trials)) continue;
-      const int i = shard_of(static_cast<size_t>(task - tasks.begin()), r.seed - o.seed, o.trials, o.workers);
+      const int i = shard_of(o, static_cast<size_t>(task - tasks.begin()), r.seed - o.seed, o.workers);
       if (!have[i].insert(key_of(r)).second) continue;
       std::filesystem::create_directories(o.out + "/workers/" + std::to_string(i));
       std::ofstream(worker_log(i), std::ios::app) << r.to_json().dump() << "\n";
@@ -752,10 +764,11 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--retries", o.retries, "times an episode that a dead service disrupted is run again")
       ->capture_default_str()->check(CLI::Range(0, 100));
   cmd->add_option("--workers", o.workers, "worker groups (sim, policy, reward, learner each, a DDS domain each) "
-                                         "that share the episodes")
+                                         "that share the episodes: by (task, trial), or whole tasks when an arm carries its adapter "
+                                         "across a task's episodes (deploy, --continual)")
       ->capture_default_str()->check(CLI::Range(1, 32));
   static std::string shard;
-  cmd->add_option("--shard", shard, "I/N: run only the episodes whose index is I modulo N (what --workers gives each worker)")
+  cmd->add_option("--shard", shard, "I/N: run only the episodes whose (task, trial) index, or task index with deploy or --continual, is I modulo N (what --workers gives each worker)")
       ->each([&o](const std::string& text) {
         const size_t slash = text.find('/');
         if (slash == std::string::npos || text.find('/', slash + 1) != std::string::npos)
