@@ -104,7 +104,8 @@ void run_record(const RecordOptions& o) {
   // inherits it; this thread, and the child it starts, keep the caller's. Low (nice 10) still
   // reads promptly, and compresses SCHED_IDLE while its queue is short (RecorderOptions). The
   // DDS threads are never SCHED_IDLE: with them so, a lockstep loop stalled for good (the
-  // inference service stopped answering mid-episode, once in eight runs; docs/RESULTS.md).
+  // inference service stopped answering mid-episode, once in eight runs;
+  // docs/notes/2026-12-results-history.md).
   std::unique_ptr<dds::Participant> participant_holder;
   std::unique_ptr<record::Recorder> recorder_holder;
   std::exception_ptr failure;

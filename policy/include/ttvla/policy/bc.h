@@ -55,7 +55,8 @@ struct BcConfig {
   // Weight of the gripper dimension's loss on samples labelled "open" (1: plain cloning). Above 1
   // it lowers the probability of closing wherever the demonstrations are ambiguous (sampled at
   // temperature 1, a close far from the object ends the episode). Measured at 4, it cut the
-  // right closes too and lost success (docs/RESULTS.md); no shipped weights use it.
+  // right closes too and lost success (docs/notes/2026-12-results-history.md); no shipped
+  // weights use it.
   float gripper_open_weight = 1.0f;
 };
 

@@ -132,7 +132,7 @@ struct WriterOptions {
   // reach the frame before). Readers need no option for either setting.
   int min_hash_log = 17;
   // zstd's long-distance matcher: on camera frames no smaller and ~1.8x slower than the hash
-  // table above (docs/RESULTS.md), so off by default.
+  // table above (docs/notes/2026-12-results-history.md), so off by default.
   bool long_distance_matching = false;
   bool sync_on_flush = false;  // flush() also fdatasync()s: survives power loss, not just a crash
 };
