@@ -31,15 +31,6 @@
 
 namespace ttvla::cli {
 
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const double pos = q * (v.size() - 1);
-  const size_t lo = static_cast<size_t>(pos);
-  const size_t hi = std::min(lo + 1, v.size() - 1);
-  return v[lo] + (v[hi] - v[lo]) * (pos - lo);
-}
-
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -124,7 +115,7 @@ void run_bench_sim(const BenchOptions& o) {
     peer_options.domain_id = domain;
     peer_options.partition = "ttvla-bench-" + std::to_string(getpid());
     const std::string log = "/tmp/ttvla-bench-peer-" + std::to_string(getpid()) + ".log";
-    ChildProcess peer(echo, dds::latency_echo_arguments(peer_options), log);
+    const auto peer = start_service(echo, dds::latency_echo_arguments(peer_options), log);
     sim::Env env(catalog, suite);
     dds::ParticipantOptions participant_options;
     participant_options.name = "ttvla-bench";

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "ttvla/common/stats.h"
 #include "ttvla/sim/catalog.h"
 #include "ttvla/sim/task_suite.h"
 
@@ -41,8 +42,7 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
 void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, int rounds,
                       const std::string& weights);
 
-// The q-quantile (0..1) of `v` with linear interpolation; 0 for an empty vector.
-double percentile(std::vector<double> v, double q);
+using stats::percentile;  // the project's one rule (common/stats.h)
 
 // A one-line progress bar with rate and ETA on stderr: redrawn in place on a terminal; into a
 // log file (not a terminal), one line every 10 s and the last one.

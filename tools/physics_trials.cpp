@@ -27,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "ttvla/common/hash.h"
 #include "ttvla/common/rng.h"
 #include "ttvla/sim/catalog.h"
 #include "ttvla/sim/expert.h"
@@ -87,11 +88,7 @@ Options parse(int argc, char** argv) {
   return o;
 }
 
-uint64_t fnv1a(const std::string& s) {
-  uint64_t h = 0xcbf29ce484222325ULL;
-  for (unsigned char c : s) h = (h ^ c) * 0x100000001b3ULL;
-  return h;
-}
+uint64_t fnv1a(const std::string& s) { return ttvla::fnv1a64(s.data(), s.size()); }
 
 // --- random assets -----------------------------------------------------------------------------
 

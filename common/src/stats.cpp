@@ -1,4 +1,4 @@
-// Statistics of success rates: see stats.h.
+// Statistics for reports and benches: see stats.h.
 #include "ttvla/common/stats.h"
 
 #include <algorithm>
@@ -42,6 +42,16 @@ PairedDifference paired_difference(const std::vector<int>& first, const std::vec
   const double half = z * std::sqrt(var / n);
   d.low = d.mean - half, d.high = d.mean + half;
   return d;
+}
+
+double percentile(std::vector<double> values, double q) {
+  if (values.empty()) throw std::invalid_argument("percentile of no values");
+  if (!(q >= 0.0 && q <= 1.0)) throw std::invalid_argument("percentile: q must lie in [0, 1]");
+  std::sort(values.begin(), values.end());
+  const double pos = q * static_cast<double>(values.size() - 1);
+  const size_t lo = static_cast<size_t>(std::floor(pos));
+  const size_t hi = std::min(lo + 1, values.size() - 1);
+  return values[lo] + (pos - static_cast<double>(lo)) * (values[hi] - values[lo]);
 }
 
 }  // namespace ttvla::stats

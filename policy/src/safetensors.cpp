@@ -7,6 +7,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "ttvla/common/hash.h"
+
 static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__, "safetensors I/O assumes a little-endian host");
 
 namespace ttvla::policy {
@@ -165,14 +167,8 @@ Safetensors load_safetensors(const std::string& path) {
 }
 
 std::string content_hash(const std::map<std::string, Tensor>& tensors) {
-  uint64_t h = 0xcbf29ce484222325ULL;
-  auto feed = [&h](const void* data, size_t size) {
-    const auto* p = static_cast<const unsigned char*>(data);
-    for (size_t i = 0; i < size; ++i) {
-      h ^= p[i];
-      h *= 0x100000001b3ULL;
-    }
-  };
+  uint64_t h = kFnv1a64Offset;
+  auto feed = [&h](const void* data, size_t size) { h = fnv1a64(data, size, h); };
   for (const auto& [name, t] : tensors) {
     feed(name.data(), name.size());
     const unsigned char zero = 0;
@@ -185,10 +181,7 @@ std::string content_hash(const std::map<std::string, Tensor>& tensors) {
     }
     feed(t.data.data(), t.data.size() * sizeof(float));
   }
-  static const char* hex = "0123456789abcdef";
-  std::string out = "fnv1a64:";
-  for (int shift = 60; shift >= 0; shift -= 4) out += hex[(h >> shift) & 0xf];
-  return out;
+  return fnv1a64_text(h);
 }
 
 }  // namespace ttvla::policy

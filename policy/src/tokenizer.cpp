@@ -8,19 +8,14 @@
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
+#include "ttvla/common/hash.h"
+#include "ttvla/common/stats.h"
+
 namespace ttvla::policy {
 
 // ---------------------------------------------------------------- instructions
 
 namespace {
-
-uint64_t fnv1a(const char* data, size_t size, uint64_t h) {
-  for (size_t i = 0; i < size; ++i) {
-    h ^= static_cast<unsigned char>(data[i]);
-    h *= 0x100000001b3ULL;
-  }
-  return h;
-}
 
 // splitmix64 finaliser: FNV's low bits are weak for small bucket counts.
 uint64_t mix(uint64_t z) {
@@ -39,7 +34,7 @@ InstructionTokenizer::InstructionTokenizer(const InstructionTokenizerConfig& con
 }
 
 int32_t InstructionTokenizer::bucket(const char* data, size_t size, uint64_t kind) const {
-  const uint64_t h = fnv1a(data, size, 0xcbf29ce484222325ULL ^ mix(config_.seed * 4 + kind));
+  const uint64_t h = fnv1a64(data, size, kFnv1a64Offset ^ mix(config_.seed * 4 + kind));
   return static_cast<int32_t>(mix(h) % static_cast<uint64_t>(config_.buckets));
 }
 
@@ -124,16 +119,6 @@ InstructionTokenizer InstructionTokenizer::from_json(const std::string& json, co
 
 // ---------------------------------------------------------------- actions
 
-double percentile(std::vector<double> values, double q) {
-  if (values.empty()) throw std::invalid_argument("percentile of no values");
-  assert(q >= 0.0 && q <= 1.0);
-  std::sort(values.begin(), values.end());
-  const double pos = q * static_cast<double>(values.size() - 1);
-  const size_t lo = static_cast<size_t>(std::floor(pos));
-  const size_t hi = std::min(lo + 1, values.size() - 1);
-  return values[lo] + (pos - static_cast<double>(lo)) * (values[hi] - values[lo]);
-}
-
 ActionTokenizer::ActionTokenizer() {
   low_.fill(-1.0f);
   high_.fill(1.0f);
@@ -166,8 +151,8 @@ ActionTokenizer ActionTokenizer::fit(const std::vector<Action>& actions, double 
       low[d] = high[d] = 0.0f;  // never moves: a constant 0
       continue;
     }
-    low[d] = std::min(0.0f, static_cast<float>(percentile(column, q_low)));
-    high[d] = std::max(0.0f, static_cast<float>(percentile(column, q_high)));
+    low[d] = std::min(0.0f, static_cast<float>(stats::percentile(column, q_low)));
+    high[d] = std::max(0.0f, static_cast<float>(stats::percentile(column, q_high)));
   }
   return ActionTokenizer(low, high);
 }

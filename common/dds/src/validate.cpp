@@ -7,6 +7,8 @@
 #include <sstream>
 #include <string_view>
 
+#include "ttvla/common/hash.h"
+
 namespace ttvla::dds {
 
 namespace {
@@ -129,16 +131,10 @@ Result check_bodies(std::string_view field, const std::vector<msg::BodyState>& b
   return std::nullopt;
 }
 
-// FNV-1a 64.
+// FNV-1a 64 (common/hash.h) over fields in a fixed byte order.
 class Fnv1a {
  public:
-  void bytes(const void* data, size_t size) {
-    const auto* p = static_cast<const unsigned char*>(data);
-    for (size_t i = 0; i < size; ++i) {
-      hash_ ^= p[i];
-      hash_ *= 0x100000001b3ull;
-    }
-  }
+  void bytes(const void* data, size_t size) { hash_ = fnv1a64(data, size, hash_); }
   template <typename I>
   void integer(I value) {
     unsigned char le[sizeof(I)];
@@ -166,7 +162,7 @@ class Fnv1a {
   uint64_t value() const { return hash_; }
 
  private:
-  uint64_t hash_ = 0xcbf29ce484222325ull;
+  uint64_t hash_ = kFnv1a64Offset;
 };
 
 }  // namespace

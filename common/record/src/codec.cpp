@@ -97,12 +97,6 @@ TTVLA_RECORD_CODEC(SimState)
 
 namespace {
 
-std::string hex64(uint64_t value) {
-  char text[32];
-  std::snprintf(text, sizeof text, "fnv1a64:%016llx", static_cast<unsigned long long>(value));
-  return text;
-}
-
 template <typename Array>
 nlohmann::json floats(const Array& values) {
   nlohmann::json out = nlohmann::json::array();
@@ -131,7 +125,7 @@ nlohmann::json bodies_json(const std::vector<msg::BodyState>& bodies) {
 nlohmann::json json_of(const msg::Observation& m) {
   return {{"schema_version", m.schema_version()}, {"episode_id", m.episode_id()}, {"step", m.step()},
           {"stamp_ns", m.stamp_ns()}, {"instruction", m.instruction()}, {"width", m.width()}, {"height", m.height()},
-          {"pixels", {{"bytes", m.pixels().size()}, {"hash", hex64(fnv1a64(m.pixels().data(), m.pixels().size()))}}},
+          {"pixels", {{"bytes", m.pixels().size()}, {"hash", fnv1a64_text(fnv1a64(m.pixels().data(), m.pixels().size()))}}},
           {"proprio", floats(m.proprio())}};
 }
 nlohmann::json json_of(const msg::Action& m) {
@@ -148,11 +142,11 @@ nlohmann::json json_of(const msg::LoraDelta& m) {
   for (const auto& t : m.tensors())
     tensors.push_back({{"name", t.name()}, {"rows", t.rows()}, {"cols", t.cols()}, {"rank", t.rank()}, {"alpha", t.alpha()},
                        {"A_norm", l2_norm(t.A())}, {"B_norm", l2_norm(t.B())},
-                       {"A_hash", hex64(fnv1a64(t.A().data(), t.A().size() * sizeof(float)))},
-                       {"B_hash", hex64(fnv1a64(t.B().data(), t.B().size() * sizeof(float)))}});
+                       {"A_hash", fnv1a64_text(fnv1a64(t.A().data(), t.A().size() * sizeof(float)))},
+                       {"B_hash", fnv1a64_text(fnv1a64(t.B().data(), t.B().size() * sizeof(float)))}});
   return {{"schema_version", m.schema_version()}, {"base_model_id", m.base_model_id()}, {"version", m.version()},
           {"episode_id", m.episode_id()}, {"after_step", m.after_step()}, {"tensors", tensors},
-          {"checksum", hex64(m.checksum())}};
+          {"checksum", fnv1a64_text(m.checksum())}};
 }
 nlohmann::json json_of(const msg::EpisodeCommand& m) {
   return {{"schema_version", m.schema_version()}, {"episode_id", m.episode_id()}, {"suite", m.suite()},

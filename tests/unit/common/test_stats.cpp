@@ -32,3 +32,18 @@ TEST(Stats, PairedDifferenceCountsDiscordantPairs) {
   EXPECT_GT(d.high, d.mean);
   EXPECT_THROW(paired_difference({1}, {1, 0}), std::invalid_argument);
 }
+
+TEST(Stats, PercentileMatchesNumpyLinear) {
+  EXPECT_DOUBLE_EQ(percentile({1, 2, 3, 4}, 0.5), 2.5);
+  EXPECT_DOUBLE_EQ(percentile({4, 1, 3, 2}, 0.0), 1.0);
+  EXPECT_DOUBLE_EQ(percentile({4, 1, 3, 2}, 1.0), 4.0);
+  // numpy.percentile(np.arange(101), 1) == 1.0; of arange(11), 99 -> 9.9
+  std::vector<double> v(101);
+  for (int i = 0; i <= 100; ++i) v[i] = i;
+  EXPECT_NEAR(percentile(v, 0.01), 1.0, 1e-12);
+  std::vector<double> w(11);
+  for (int i = 0; i <= 10; ++i) w[i] = i;
+  EXPECT_NEAR(percentile(w, 0.99), 9.9, 1e-12);
+  EXPECT_THROW(percentile({}, 0.5), std::invalid_argument);
+  EXPECT_THROW(percentile({1.0}, 1.5), std::invalid_argument);
+}

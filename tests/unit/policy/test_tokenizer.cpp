@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include "ttvla/common/rng.h"
+#include "ttvla/common/stats.h"
 #include "ttvla/policy/tokenizer.h"
 
 namespace ttvla::policy {
@@ -56,19 +57,6 @@ TEST(InstructionTokenizer, JsonRoundTrip) {
   EXPECT_THROW(InstructionTokenizer::from_json("{\"kind\": \"bpe\"}", "meta"), std::invalid_argument);
 }
 
-TEST(Percentile, MatchesNumpyLinear) {
-  EXPECT_DOUBLE_EQ(percentile({1, 2, 3, 4}, 0.5), 2.5);
-  EXPECT_DOUBLE_EQ(percentile({4, 1, 3, 2}, 0.0), 1.0);
-  EXPECT_DOUBLE_EQ(percentile({4, 1, 3, 2}, 1.0), 4.0);
-  // numpy.percentile(np.arange(101), 1) == 1.0; of arange(11), 99 -> 9.9
-  std::vector<double> v(101);
-  for (int i = 0; i <= 100; ++i) v[i] = i;
-  EXPECT_NEAR(percentile(v, 0.01), 1.0, 1e-12);
-  std::vector<double> w(11);
-  for (int i = 0; i <= 10; ++i) w[i] = i;
-  EXPECT_NEAR(percentile(w, 0.99), 9.9, 1e-12);
-}
-
 TEST(ActionTokenizer, FitsPercentilesAndRoundTripsWithinHalfABin) {
   Rng rng(3);
   std::vector<ActionTokenizer::Action> data(2001);
@@ -79,8 +67,8 @@ TEST(ActionTokenizer, FitsPercentilesAndRoundTripsWithinHalfABin) {
   const ActionTokenizer tok = ActionTokenizer::fit(data);
   std::vector<double> col(data.size());
   for (size_t i = 0; i < data.size(); ++i) col[i] = data[i][2];
-  EXPECT_FLOAT_EQ(tok.low()[2], static_cast<float>(percentile(col, 0.01)));
-  EXPECT_FLOAT_EQ(tok.high()[2], static_cast<float>(percentile(col, 0.99)));
+  EXPECT_FLOAT_EQ(tok.low()[2], static_cast<float>(stats::percentile(col, 0.01)));
+  EXPECT_FLOAT_EQ(tok.high()[2], static_cast<float>(stats::percentile(col, 0.99)));
   EXPECT_EQ(tok.low()[6], -1.0f);
 
   for (const auto& a : data) {

@@ -1,5 +1,6 @@
-// Statistics of success rates for evaluation reports: Wilson score intervals, the exact McNemar
-// test of paired binary outcomes, and the normal-approximation interval of a paired difference.
+// Statistics for evaluation reports and benches: Wilson score intervals, the exact McNemar test
+// of paired binary outcomes, the normal-approximation interval of a paired difference, and the
+// project's one percentile rule.
 #pragma once
 
 #include <utility>
@@ -22,5 +23,9 @@ struct PairedDifference {
 };
 PairedDifference paired_difference(const std::vector<int>& first, const std::vector<int>& second,
                                    double z = 1.959963984540054);
+
+// numpy.percentile(values, 100 * q) with its default linear interpolation; q in [0, 1]. No
+// values: std::invalid_argument (a percentile of nothing is a caller's bug, not a 0).
+double percentile(std::vector<double> values, double q);
 
 }  // namespace ttvla::stats

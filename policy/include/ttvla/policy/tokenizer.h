@@ -52,9 +52,6 @@ class InstructionTokenizer {
   std::set<std::string> known_;
 };
 
-// numpy.percentile(values, 100 * q) with the default linear interpolation; q in [0, 1].
-double percentile(std::vector<double> values, double q);
-
 class ActionTokenizer {
  public:
   static constexpr int kDims = 7;
