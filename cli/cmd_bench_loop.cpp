@@ -140,15 +140,15 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
     std::filesystem::remove_all(out);
     if (!security_dir.empty()) setenv("TTVLA_SECURITY_DIR", security_dir.c_str(), 1);
     {
-      ChildProcess eval(executable_dir() + "/ttvla",
-                        {"eval", "--policy", "vla", "--weights", weights, "--arms", "ttvla", "--estimator", "learned",
-                         "--progress-weights", progress_weights,
-                         "--suite", "training", "--trials", std::to_string(episodes), "--seed", "0", "--out", out},
-                        out + ".log");
-      while (eval.running()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      const auto eval = start_service(executable_dir() + "/ttvla",
+                                      {"eval", "--policy", "vla", "--weights", weights, "--arms", "ttvla", "--estimator",
+                                       "learned", "--progress-weights", progress_weights, "--suite", "training",
+                                       "--trials", std::to_string(episodes), "--seed", "0", "--out", out},
+                                      out + ".log");
+      while (eval->running()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
       unsetenv("TTVLA_SECURITY_DIR");
-      if (eval.exit_description() != "exited with status 0")
-        throw std::runtime_error("the distributed loop failed: " + eval.exit_description() + " (log: " + out + ".log)");
+      if (eval->exit_code() != 0)
+        throw std::runtime_error("the distributed loop failed: " + eval->exit_description() + " (log: " + out + ".log)");
     }
     std::vector<double> wall_s;
     std::ifstream records(out + "/episodes.jsonl");

@@ -124,10 +124,10 @@ double loop_steps_per_s(const CellFiles& files, const std::string& weights, int 
     args.insert(args.end(), eval.begin(), eval.end());
   }
   {
-    ChildProcess run(bin, args, out + ".log");
-    while (run.running()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    if (run.exit_description() != "exited with status 0")
-      throw std::runtime_error("the loop failed: " + run.exit_description() + " (log: " + out + ".log)");
+    const auto run = start_service(bin, args, out + ".log");
+    while (run->running()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    if (run->exit_code() != 0)
+      throw std::runtime_error("the loop failed: " + run->exit_description() + " (log: " + out + ".log)");
   }
   std::vector<double> steps_per_s;
   std::ifstream records(out + "/episodes.jsonl");

@@ -1,15 +1,14 @@
 // `ttvla record`, `ttvla replay`, `ttvla topic list|echo|hz` and `ttvla mcap
 // info|verify|recover|diff`: what crosses the wire, recorded to MCAP, played back and inspected.
 #include <sched.h>
-#include <spawn.h>
 #include <sys/resource.h>
 #include <sys/syscall.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -19,13 +18,12 @@
 #include <thread>
 
 #include "commands.h"
+#include "process.h"
 #include "ttvla/common/shutdown.h"
 #include "ttvla/dds/domain_lease.h"
 #include "ttvla/dds/participant.h"
 #include "ttvla/dds/raw.h"
 #include "ttvla/record/record.h"
-
-extern char** environ;
 
 namespace ttvla::cli {
 
@@ -46,22 +44,18 @@ std::vector<std::string> split_list(const std::string& text) {
 
 // Runs `argv` with this process's stdio and environment; returns its exit code (128 + signal).
 int run_child(const std::vector<std::string>& argv, const std::atomic<bool>& stop) {
-  std::vector<char*> args;
-  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
-  args.push_back(nullptr);
-  pid_t pid = -1;
-  if (posix_spawnp(&pid, args[0], nullptr, nullptr, args.data(), environ) != 0)
-    throw std::runtime_error("cannot start '" + argv[0] + "'");
+  LaunchOptions launch;
+  launch.search_path = true;
+  ChildProcess child(argv[0], std::vector<std::string>(argv.begin() + 1, argv.end()), launch);
   bool signalled = false;
-  int status = 0;
-  while (waitpid(pid, &status, WNOHANG) == 0) {
+  while (child.running()) {
     if (stop.load() && !signalled) {
-      kill(pid, SIGTERM);  // the child's own clean shutdown; the recording is closed after it
+      child.signal(SIGTERM);  // the child's own clean shutdown; the recording is closed after it
       signalled = true;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  return *child.exit_code();
 }
 
 void print_counts(const record::Recorder& recorder) {

@@ -4,26 +4,19 @@
 // cross-talk.
 #pragma once
 
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
-#include <fstream>
 #include <iostream>
 #include <memory>
-#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "ttvla/common/process.h"
 #include "ttvla/dds/shm.h"
 #include "domain.h"
-
-extern char** environ;
 
 namespace ttvla::testing {
 
@@ -39,34 +32,22 @@ class Service {
   }
 
  private:
-  Service(const std::string& path, std::vector<std::string> args, std::string log_path, int)
-      : path_(path), log_path_(std::move(log_path)) {
-    std::vector<char*> argv{const_cast<char*>(path.c_str())};
-    for (auto& a : args_ = std::move(args)) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    if (!log_path_.empty()) {
-      posix_spawn_file_actions_addopen(&actions, 1, log_path_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      posix_spawn_file_actions_adddup2(&actions, 1, 2);
+  Service(const std::string& path, std::vector<std::string> args, std::string log_path, int) {
+    ttvla::LaunchOptions launch;
+    launch.log_path = std::move(log_path);
+    launch.truncate_log = true;
+    try {
+      process_ = std::make_unique<ttvla::ChildProcess>(path, std::move(args), std::move(launch));
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << e.what();
     }
-    EXPECT_EQ(posix_spawn(&pid_, path.c_str(), &actions, nullptr, argv.data(), environ), 0) << path;
-    posix_spawn_file_actions_destroy(&actions);
   }
 
  public:
   ~Service() {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      int status = 0;
-      for (int i = 0; i < 300 && waitpid(pid_, &status, WNOHANG) == 0; ++i)
-        std::this_thread::sleep_for(std::chrono::milliseconds(10));
-      if (waitpid(pid_, &status, WNOHANG) == 0) {
-        kill(pid_, SIGKILL);
-        waitpid(pid_, &status, 0);
-      }
-    }
-    if (::testing::Test::HasFailure() && !log_path_.empty()) print_log_tail();
+    if (!process_) return;
+    process_->stop();
+    if (::testing::Test::HasFailure() && !process_->log_path().empty()) print_log_tail();
   }
   Service(const Service&) = delete;
   Service& operator=(const Service&) = delete;
@@ -74,34 +55,22 @@ class Service {
   // Waits for the process to exit by itself; its exit code, or -1 on timeout (it is then left
   // to the destructor).
   int wait_exit(std::chrono::milliseconds timeout) {
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    int status = 0;
-    while (std::chrono::steady_clock::now() < deadline) {
-      if (waitpid(pid_, &status, WNOHANG) == pid_) {
-        pid_ = -1;
-        return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    return -1;
+    if (!process_) return -1;
+    return process_->wait_exit(timeout).value_or(-1);
   }
 
-  pid_t pid() const { return pid_; }
+  pid_t pid() const { return process_ ? process_->pid() : -1; }
 
-  std::string log() const {
-    std::ifstream in(log_path_);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
-  }
+  std::string log() const { return process_ ? process_->log_since_start() : ""; }
   // What a failed test shows of each of its services: the end of the log, after the service
   // stopped (a failure that names no log is then still explained).
   void print_log_tail() const {
+    if (!process_) return;
     constexpr size_t kTail = 6000;
     const std::string text = log();
-    std::string command = path_.substr(path_.find_last_of('/') + 1);
-    for (const auto& a : args_) command += " " + a;
-    std::cerr << "---- " << command << " (log " << log_path_ << ")" << (text.size() > kTail ? ", last part" : "")
+    std::string command = process_->name();
+    for (const auto& a : process_->args()) command += " " + a;
+    std::cerr << "---- " << command << " (log " << process_->log_path() << ")" << (text.size() > kTail ? ", last part" : "")
               << " ----\n"
               << (text.size() > kTail ? text.substr(text.size() - kTail) : text) << "---- end ----\n";
   }
@@ -117,10 +86,7 @@ class Service {
   }
 
  private:
-  pid_t pid_ = -1;
-  std::string path_;
-  std::vector<std::string> args_;
-  std::string log_path_;
+  std::unique_ptr<ttvla::ChildProcess> process_;
 };
 
 // Sets TTVLA_DOMAIN and TTVLA_PARTITION for this test process and its children; returns the domain.

@@ -2,12 +2,11 @@
 // `ttvla bench sim`.
 #include "ttvla/dds/latency.h"
 
+#include "ttvla/common/process.h"
 #include "ttvla/common/shutdown.h"
+#include "ttvla/common/stats.h"
 #include "ttvla/dds/endpoint.h"
 
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -20,8 +19,6 @@
 #include <numeric>
 #include <sstream>
 #include <thread>
-
-extern char** environ;
 
 namespace ttvla::dds {
 
@@ -40,17 +37,11 @@ uint64_t monotonic_ns() {
 LatencyStats stats_of(std::vector<double> values) {
   LatencyStats s;
   if (values.empty()) return s;
-  std::sort(values.begin(), values.end());
-  // Nearest-rank percentiles.
-  auto at = [&](double q) {
-    const size_t rank = static_cast<size_t>(std::ceil(q * static_cast<double>(values.size())));
-    return values[std::min(values.size() - 1, rank == 0 ? 0 : rank - 1)];
-  };
-  s.p50 = at(0.50);
-  s.p90 = at(0.90);
-  s.p99 = at(0.99);
-  s.min = values.front();
-  s.max = values.back();
+  s.p50 = stats::percentile(values, 0.50);
+  s.p90 = stats::percentile(values, 0.90);
+  s.p99 = stats::percentile(values, 0.99);
+  s.min = *std::min_element(values.begin(), values.end());
+  s.max = *std::max_element(values.begin(), values.end());
   s.mean = std::accumulate(values.begin(), values.end(), 0.0) / static_cast<double>(values.size());
   return s;
 }
@@ -97,53 +88,6 @@ EndpointOptions endpoint_options(const LatencyOptions& o, const char* topic) {
   e.data_sharing = o.data_sharing;
   return e;
 }
-
-// A spawned echo process; killed and reaped on destruction if still running.
-class Child {
- public:
-  Child(const std::string& executable, const std::vector<std::string>& args) {
-    std::vector<std::string> all{executable};
-    all.insert(all.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (auto& a : all) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const int rc = ::posix_spawn(&pid_, executable.c_str(), nullptr, nullptr, argv.data(), environ);
-    if (rc != 0) throw DdsError("cannot start the latency echo '" + executable + "': " + std::strerror(rc));
-  }
-  ~Child() {
-    if (pid_ <= 0) return;
-    if (!wait_for_exit(std::chrono::seconds(5))) {
-      ::kill(pid_, SIGTERM);
-      if (!wait_for_exit(std::chrono::seconds(2))) {
-        ::kill(pid_, SIGKILL);
-        wait_for_exit(std::chrono::seconds(2));
-      }
-    }
-  }
-  // False while the child runs; true (and the status) once it has exited.
-  bool exited(int* status = nullptr) {
-    if (pid_ <= 0) return true;
-    int st = 0;
-    if (::waitpid(pid_, &st, WNOHANG) == pid_) {
-      pid_ = -1;
-      status_ = st;
-    }
-    if (status) *status = status_;
-    return pid_ <= 0;
-  }
-  bool wait_for_exit(std::chrono::milliseconds timeout) {
-    const auto deadline = std::chrono::steady_clock::now() + timeout;
-    while (!exited()) {
-      if (std::chrono::steady_clock::now() > deadline) return false;
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-    }
-    return true;
-  }
-
- private:
-  pid_t pid_ = -1;
-  int status_ = 0;
-};
 
 }  // namespace
 
@@ -204,14 +148,14 @@ LatencyResult measure_observation_latency(const LatencyOptions& options_in) {
   Writer<msg::Observation> ping(participant, endpoint_options(o, kPingTopic));
   Reader<msg::Observation> pong(participant, endpoint_options(o, kPongTopic));
 
-  std::optional<Child> child;
+  // The echo peer; stopped (SIGTERM, then SIGKILL) on the way out if it still runs.
+  std::optional<ChildProcess> child;
   if (!o.echo_executable.empty()) child.emplace(o.echo_executable, latency_echo_arguments(o));
 
   const auto match_deadline = std::chrono::steady_clock::now() + o.match_timeout;
   while (ping.matched() < 1 || pong.matched() < 1) {
-    int status = 0;
-    if (child && child->exited(&status))
-      throw DdsError("latency: the echo process exited before matching (status " + std::to_string(status) + ")");
+    if (child && !child->running())
+      throw DdsError("latency: the echo process " + child->exit_description() + " before matching");
     if (std::chrono::steady_clock::now() > match_deadline)
       throw DdsError("latency: no echo matched within " + std::to_string(o.match_timeout.count()) +
                      " ms (domain " + std::to_string(*o.domain_id) + ", partition '" + o.partition + "')");
@@ -288,7 +232,7 @@ LatencyResult measure_observation_latency(const LatencyOptions& options_in) {
     (void)ping.write(frame);
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  if (child) child->wait_for_exit(std::chrono::seconds(5));
+  if (child) child->wait_exit(std::chrono::seconds(5));
 
   result.samples = static_cast<uint32_t>(rtt.size());
   result.rtt_us = stats_of(rtt);
