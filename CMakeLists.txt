@@ -81,6 +81,7 @@ foreach(core policy learner progress)
 endforeach()
 add_subdirectory(tools)
 add_subdirectory(services)
+add_subdirectory(orchestrator)
 add_subdirectory(cli)
 
 include(CTest)

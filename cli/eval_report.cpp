@@ -106,50 +106,6 @@ std::string percent(double v) {
 
 }  // namespace
 
-nlohmann::json EpisodeRecord::to_json() const {
-  nlohmann::json j = {{"task", task},     {"arm", arm},           {"policy", policy},   {"seed", seed},
-                      {"episode_id", episode_id}, {"finished", finished}, {"success", success}, {"reason", reason},
-                      {"wall_s", wall_s}, {"progress", progress}};
-  if (!updates.empty()) j["updates"] = updates;
-  return j;
-}
-
-EpisodeRecord EpisodeRecord::from_json(const nlohmann::json& j) {
-  EpisodeRecord r;
-  r.task = j.at("task").get<std::string>();
-  r.arm = j.at("arm").get<std::string>();
-  r.policy = j.at("policy").get<std::string>();
-  r.seed = j.at("seed").get<uint64_t>();
-  r.episode_id = j.at("episode_id").get<uint64_t>();
-  r.finished = j.at("finished").get<bool>();
-  r.success = j.at("success").get<bool>();
-  r.reason = j.at("reason").get<std::string>();
-  r.wall_s = j.at("wall_s").get<double>();
-  if (j.contains("progress")) r.progress = j["progress"].get<std::vector<float>>();
-  if (j.contains("updates")) {
-    if (!j["updates"].is_array()) throw std::invalid_argument("'updates' is not an array");
-    r.updates = j["updates"];
-  }
-  return r;
-}
-
-std::vector<EpisodeRecord> read_episode_records(const std::string& path) {
-  std::vector<EpisodeRecord> out;
-  std::ifstream in(path);
-  int number = 0;
-  for (std::string line; std::getline(in, line);) {
-    ++number;
-    if (line.empty()) continue;
-    try {
-      out.push_back(EpisodeRecord::from_json(nlohmann::json::parse(line)));
-    } catch (const std::exception& e) {
-      throw std::runtime_error(path + ":" + std::to_string(number) + ": not an episode record (" + e.what() +
-                               "); fix or remove the line to resume");
-    }
-  }
-  return out;
-}
-
 void write_eval_report(const std::string& dir, const nlohmann::json& header, const std::vector<std::string>& tasks,
                        const std::vector<std::string>& arms, const std::vector<EpisodeRecord>& records,
                        const TaskGroups& groups, int update_interval) {

@@ -1,5 +1,5 @@
-// What `ttvla eval` writes about a run: per-episode records (DIR/episodes.jsonl, appended as
-// episodes finish and read back by --resume), and the reports made from them:
+// What `ttvla eval` writes about a run from its per-episode records (DIR/episodes.jsonl, the
+// orchestrator's run ledger): the reports
 //   results.json  per task and arm: episodes, successes, success_rate, ci95 (Wilson), seeds; with
 //                 two arms, per task and pooled: delta, relative_gain, delta_ci95, mcnemar_p, and
 //                 the same on each task's later half of the seeds (comparisons_second_half);
@@ -19,24 +19,12 @@
 #include <utility>
 #include <vector>
 
+#include "ttvla/orchestrator/ledger.h"
+
 namespace ttvla::cli {
 
-struct EpisodeRecord {
-  std::string task, arm, policy, reason;
-  uint64_t seed = 0, episode_id = 0;
-  bool success = false, finished = false;
-  double wall_s = 0;
-  std::vector<float> progress;  // p_t per step from the reward service (-1 where none came)
-  // The learner's updates during the episode, as its --diagnostics lines (statistics and how far
-  // each moved the policy); empty for the baseline or a learner this run did not start.
-  nlohmann::json updates = nlohmann::json::array();
-
-  nlohmann::json to_json() const;
-  static EpisodeRecord from_json(const nlohmann::json& j);
-};
-
-// Reads DIR/episodes.jsonl (missing file: none); a malformed line throws naming its number.
-std::vector<EpisodeRecord> read_episode_records(const std::string& path);
+using orchestrator::EpisodeRecord;
+using orchestrator::read_episode_records;
 
 using TaskGroups = std::vector<std::pair<std::string, std::vector<std::string>>>;  // (group, tasks)
 

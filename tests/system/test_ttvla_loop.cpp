@@ -248,7 +248,9 @@ TEST_F(TtvlaLoop, AContinualEpisodeWhoseDataComesBeforeItsCommandKeepsCountingVe
   auto feed = [&](uint64_t id, bool continual, bool command_late) {
     msg::EpisodeCommand c = ttvla::testing::start_command(id, "training", id, horizon);
     c.continual(continual);
-    if (!command_late) ASSERT_TRUE(commands.write(c));
+    if (!command_late) {
+      ASSERT_TRUE(commands.write(c));
+    }
     for (uint32_t t = 0; t <= horizon; ++t) {
       // Paced as a lockstep loop is: the topics keep the last 8 frames, not a burst of 17.
       std::this_thread::sleep_for(30ms);
