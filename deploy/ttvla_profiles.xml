@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  ttvla_profiles.xml: the Fast DDS 2.9 QoS of every ttvla participant and topic (DESIGN section 3).
+  ttvla_profiles.xml: the Fast DDS 2.9 QoS of every ttvla participant and topic (docs/ARCHITECTURE.md).
   Loaded explicitly by ttvla::dds::load_profiles() from $TTVLA_PROFILES, else
   $TTVLA_DEPLOY/ttvla_profiles.xml, else the source tree's deploy/ folder.
 
@@ -150,9 +150,9 @@
     </data_reader>
 
     <!-- ttvla/observation, realtime: only the newest frame matters; a late frame is worse than
-         none. BEST_EFFORT KEEP_LAST 1 on the reader. The writer keeps 4 so that a reader
-         copying out of the data-sharing pool is not overwritten mid-copy at 30 Hz. A RELIABLE
-         (lockstep) writer also serves these readers. -->
+         none. BEST_EFFORT KEEP_LAST 1 on the reader; the writer keeps 4. A RELIABLE (lockstep)
+         writer also serves these readers. No service uses this profile at present: the sim
+         writes frames with observation_lockstep in both modes. -->
     <data_writer profile_name="observation_realtime">
       <topic>
         <historyQos>
@@ -211,7 +211,7 @@
 
     <!-- ttvla/action: every action matters (the sim applies each, the learner joins each with
          its observation). RELIABLE KEEP_LAST 32: several seconds of actions at 5 Hz. The type is
-         plain, so data sharing and writer loans apply. -->
+         bounded. -->
     <data_writer profile_name="action">
       <topic>
         <historyQos>
@@ -487,7 +487,7 @@
     </data_reader>
 
     <!-- ttvla/sim_state: privileged ground truth per step for the oracle estimator and the
-         recorder; RELIABLE KEEP_LAST 32, bounded type so data sharing applies. -->
+         recorder; RELIABLE KEEP_LAST 32, a bounded type. -->
     <data_writer profile_name="sim_state">
       <topic>
         <historyQos>

@@ -1,7 +1,7 @@
 // TestTimeLearner: TT-VLA's learning side of one policy, as a plain library (no DDS): the join of
 // observations, actions and progress into transitions, one value-free PPO update per K
 // transitions on the LoRA adapter, and the per-episode reset. ttvla-learner wires it to topics;
-// the in-process loop and the replay tests drive it directly.
+// the in-process loop of `ttvla bench loop` and the unit tests drive it directly.
 //
 // Versions: the adapter after the v-th update of an episode is version v (after_step = the last
 // step it learned from); version 0 is the base adapter (B = 0). Per-episode reset returns the
