@@ -462,8 +462,8 @@ void run_eval_workers(const EvalOptions& o) {
   }
   for (auto& w : workers)
     if (w->exit_code() != 0)
-      throw std::runtime_error("a worker " + w->exit_description() + " (log: " + w->log_path() +
-                               "); its finished episodes are kept: run again with --resume");
+      throw std::runtime_error("a worker failed: " + orchestrator::describe_exit(*w) +
+                               "; its finished episodes are kept: run again with --resume");
   finish_report(o, suite, tasks, arms, orchestrator::merge_worker_records(worker_logs, merged_path));
 }
 

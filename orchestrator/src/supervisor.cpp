@@ -5,6 +5,7 @@
 
 #include <cstdio>
 #include <stdexcept>
+#include <string_view>
 
 #include "ttvla/dds/topics.h"
 
@@ -18,6 +19,33 @@ std::unique_ptr<ChildProcess> start_service(const std::string& program, std::vec
   launch.log_path = log_path;
   launch.env = {"TTVLA_SECURITY_IDENTITY"};  // a bare name: removed from the child's environment
   return std::make_unique<ChildProcess>(program, std::move(args), std::move(launch));
+}
+
+std::string last_error(const std::string& log) {
+  std::string reason;
+  size_t start = 0;
+  while (start < log.size()) {
+    size_t end = log.find('\n', start);
+    if (end == std::string::npos) end = log.size();
+    const std::string_view line(log.data() + start, end - start);
+    start = end + 1;
+    for (const std::string_view level : {" error [", " critical ["}) {
+      const size_t at = line.find(level);
+      if (at == std::string_view::npos) continue;
+      const size_t close = line.find("] ", at + level.size());
+      if (close != std::string_view::npos) reason = line.substr(close + 2);
+    }
+    constexpr std::string_view kCommand = "ttvla: error: ";
+    if (line.substr(0, kCommand.size()) == kCommand) reason = line.substr(kCommand.size());
+  }
+  return reason;
+}
+
+std::string describe_exit(ChildProcess& process) {
+  process.running();  // collects the exit status
+  const std::string reason = last_error(process.log_since_start());
+  return process.name() + " " + process.exit_description() + (reason.empty() ? "" : ": " + reason) +
+         (process.log_path().empty() ? "" : " (log: " + process.log_path() + ")");
 }
 
 Supervisor::Supervisor(std::string bin_dir, int max_restarts)
@@ -36,7 +64,7 @@ std::string Supervisor::restart_dead() {
   for (auto* services : {&run_, &arm_})
     for (auto& s : *services)
       if (!s->running()) {
-        const std::string what = s->name() + " " + s->exit_description() + " (log: " + s->log_path() + ")";
+        const std::string what = describe_exit(*s);
         if (!episodes_started_ || s->restarts() >= max_restarts_) throw std::runtime_error(what);
         std::fprintf(stderr, "\n%s; restarting it (%d of %d restarts)\n", what.c_str(), s->restarts() + 1, max_restarts_);
         dead.push_back(s.get());

@@ -51,6 +51,31 @@ TEST(Eval, UnknownSuiteIsAClearError) {
   EXPECT_NE(text.find("unknown suite 'visoin'"), std::string::npos) << text;
 }
 
+// A service that cannot start: the eval's error carries the service's own reason (here the
+// truncated weights file's), not only its exit status and the log to look in.
+TEST(Eval, AServiceThatCannotStartIsReportedWithItsOwnReason) {
+  const std::string weights = ttvla::test::scratch_path("truncated.safetensors");
+  {
+    std::ifstream shipped(std::string(TTVLA_SOURCE_DIR) + "/models/compact_vla.safetensors", std::ios::binary);
+    std::string head(4096, '\0');
+    shipped.read(head.data(), static_cast<std::streamsize>(head.size()));
+    std::ofstream(weights, std::ios::binary) << head;
+  }
+  const std::string out = ttvla::test::scratch_path("eval-truncated");
+  std::filesystem::remove_all(out);
+  const std::string log = out + ".log";
+  const std::string cmd = std::string(TTVLA_BINARY_DIR) + "/bin/ttvla eval --policy vla --weights " + weights +
+                          " --suite training --trials 1 --out " + out + " > " + log + " 2>&1";
+  EXPECT_NE(std::system(cmd.c_str()), 0);
+  std::ifstream in(log);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const size_t at = text.find("ttvla-inference exited with status");
+  ASSERT_NE(at, std::string::npos) << text;
+  const std::string line = text.substr(at, text.find('\n', at) - at);
+  EXPECT_NE(line.find(weights), std::string::npos) << line;  // the reason names the file
+  EXPECT_NE(line.find("(log: "), std::string::npos) << line;
+}
+
 TEST(Collect, WritesADatasetThatReadsBack) {
   const std::string out = ::testing::TempDir() + "ttvla-collect-" + std::to_string(getpid());
   std::filesystem::remove_all(out);

@@ -63,3 +63,17 @@ TEST(Supervisor, AScopeIsReadyOnceEachServiceLoggedItsReadyLine) {
   EXPECT_NE(services.find("sh"), nullptr);
   EXPECT_EQ(services.find("ttvla-learner"), nullptr);
 }
+
+TEST(Supervisor, AFailedServiceIsDescribedWithTheReasonFromItsOwnLog) {
+  EXPECT_EQ(last_error("07:00:00.001 info [ttvla-inference] loading\n"
+                       "07:00:00.002 error [ttvla-inference] tensor 'conv3.weight': data_offsets out of range\n"),
+            "tensor 'conv3.weight': data_offsets out of range");
+  EXPECT_EQ(last_error("ttvla: error: --trials must be > 0\n"), "--trials must be > 0");
+  EXPECT_EQ(last_error("07:00:00.001 warning [ttvla-sim] slow step\n"), "");
+  Supervisor services("/bin", 0);
+  auto& sh = services.start(Supervisor::Scope::run, "sh",
+                            {"-c", "echo '07:00:00.002 error [sh] weights file truncated'; exit 2"},
+                            log_path("ttvla-sup-reason"));
+  wait_until_exited(sh);
+  EXPECT_EQ(describe_exit(sh).rfind("sh exited with status 2: weights file truncated (log: ", 0), 0u) << describe_exit(sh);
+}

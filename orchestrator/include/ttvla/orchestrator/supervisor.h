@@ -21,6 +21,14 @@ inline constexpr const char* kReadyLine = "ready on domain";
 std::unique_ptr<ChildProcess> start_service(const std::string& program, std::vector<std::string> args,
                                             const std::string& log_path);
 
+// The reason a process gave for its failure: the message of the last error (or critical) line a
+// service logged ("HH:MM:SS.mmm error [name] message"), or of the last "ttvla: error: message"
+// line of the `ttvla` command; "" when the log names none.
+std::string last_error(const std::string& log);
+
+// "NAME exited with status N: REASON (log: PATH)", the reason from the process's own log.
+std::string describe_exit(ChildProcess& process);
+
 class Supervisor {
  public:
   enum class Scope { run, arm };
@@ -37,7 +45,7 @@ class Supervisor {
   void episodes_started() { episodes_started_ = true; }
 
   // Restarts the services that died; returns their names ("a, b"), or "" when none died. Throws
-  // std::runtime_error with the service's exit and log before episodes started, or when a
+  // std::runtime_error with describe_exit() before episodes started, or when a
   // service has used up its restarts. A restarted service talks UDP only: its peers keep the
   // dead one's shared-memory port mapped until its lease ends, and a newcomer that took that port
   // over would never receive what they send there.
