@@ -44,7 +44,7 @@ void run_verify(const VerifyOptions& o) {
   const auto agreements = learner::compare_reference(in, answers, o.rel_tol, o.abs_tol);
   if (agreements.empty()) return;  // the file pins no expected values
   int failed = 0;
-  std::printf("%-30s %7s %12s %12s %9s\n", "quantity", "numbers", "max abs err", "max rel err", "tol used");
+  std::printf("%-30s %7s %12s %12s %9s\n", "quantity", "numbers", "max abs err", "normwise err", "tol used");
   for (const auto& a : agreements) {
     std::printf("%-30s %7zu %12.3g %12.3g %9.3f%s\n", a.key.c_str(), a.count, a.max_abs_error, a.max_rel_error,
                 a.max_tolerance_used, a.ok() ? "" : "  MISMATCH");
@@ -52,9 +52,11 @@ void run_verify(const VerifyOptions& o) {
   }
   if (failed > 0) {
     throw std::runtime_error(std::to_string(failed) + " quantities disagree with the expected values (tolerance " +
-                             std::to_string(o.rel_tol) + " relative, " + std::to_string(o.abs_tol) + " absolute)");
+                             std::to_string(o.rel_tol) + " of each quantity's largest magnitude, " +
+                             std::to_string(o.abs_tol) + " absolute)");
   }
-  std::printf("all within %g relative (%g absolute for tiny values)\n", o.rel_tol, o.abs_tol);
+  std::printf("all within %g of each quantity's largest magnitude (%g absolute for tiny values)\n", o.rel_tol,
+              o.abs_tol);
 }
 
 }  // namespace
@@ -65,7 +67,7 @@ void add_verify_reference_command(CLI::App& app) {
       "verify-reference", "solve a ttvla-ppo-reference/1 file (PPO + LoRA + AdamW + GAE) and write the answers");
   cmd->add_option("IN", opts->in, "reference problems (JSON)")->required()->check(CLI::ExistingFile);
   cmd->add_option("OUT", opts->out, "answers (JSON, the keys of the expected values)")->required();
-  cmd->add_option("--rel-tol", opts->rel_tol, "relative tolerance of the comparison")->capture_default_str();
+  cmd->add_option("--rel-tol", opts->rel_tol, "tolerance relative to each quantity's largest magnitude (normwise)")->capture_default_str();
   cmd->add_option("--abs-tol", opts->abs_tol, "absolute tolerance for tiny values")->capture_default_str();
   cmd->callback([opts] { run_verify(*opts); });
 }

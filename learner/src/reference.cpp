@@ -330,6 +330,13 @@ void compare_leaf(const std::string& key, const json& expected, const json* answ
     v.push_back(answer);
   }
   a.count = e.size();
+  // Normwise: each element's error against the quantity's largest magnitude, so the float32
+  // rounding of an element far below its tensor's largest (a few 1e-6 where the tensor is ~1)
+  // agrees, while an error of a fraction of the tensor's scale does not.
+  double scale = 0.0;
+  for (const json* x : e)
+    if (x->is_number()) scale = std::max(scale, std::abs(x->get<double>()));
+  const double tolerance = std::max(rel_tol * scale, abs_tol);
   for (size_t i = 0; i < e.size(); ++i) {
     if (!e[i]->is_number()) {  // a non-numeric expected value must match exactly
       if (!v[i] || *v[i] != *e[i]) ++a.failures;
@@ -342,11 +349,10 @@ void compare_leaf(const std::string& key, const json& expected, const json* answ
     }
     const double ev = e[i]->get<double>(), av = v[i]->get<double>();
     const double err = std::isnan(av) ? std::numeric_limits<double>::infinity() : std::abs(av - ev);
-    const double tolerance = std::max(rel_tol * std::abs(ev), abs_tol);
     if (!(err <= tolerance)) ++a.failures;
     a.max_abs_error = std::max(a.max_abs_error, err);
     a.max_tolerance_used = std::max(a.max_tolerance_used, err / tolerance);
-    if (std::abs(ev) >= abs_tol) a.max_rel_error = std::max(a.max_rel_error, err / std::abs(ev));
+    if (scale >= abs_tol) a.max_rel_error = std::max(a.max_rel_error, err / scale);
   }
   out.push_back(std::move(a));
 }

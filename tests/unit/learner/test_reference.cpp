@@ -125,3 +125,28 @@ TEST(Reference, MalformedInputNamesTheCaseAndKey) {
   in["format"] = "something-else/2";
   EXPECT_NE(error_of(in).find("format"), std::string::npos) << error_of(in);
 }
+
+// float32 rounding on an element far below its tensor's largest (the 1-3e-6 gradient elements
+// of a d_in 20, hidden 24, rank 8, batch 8 problem next to elements ~1) agrees; an error on the
+// tensor's scale does not.
+TEST(Reference, AgreementIsNormwiseSoRoundingOfSmallElementsPasses) {
+  json in = reference();
+  json expected = json::array();
+  for (int i = 0; i < 480; ++i) expected.push_back(i == 0 ? 1.0 : 1e-5 * (i % 7));
+  in["cases"][0]["expected"] = {{"grad", {{"A1", expected}}}};
+  json answer = answers();
+  json rounded = expected;
+  rounded[3] = rounded[3].get<double>() + 3e-6;  // 10% of the element, 3e-6 of the tensor
+  answer["cases"][0]["grad"]["A1"] = rounded;
+  auto agreement = [&] {
+    for (const auto& a : compare_reference(in, answer))
+      if (a.key == "cases[0].grad.A1") return a;
+    return ReferenceAgreement{};
+  };
+  EXPECT_TRUE(agreement().ok()) << agreement().max_tolerance_used;
+  EXPECT_NEAR(agreement().max_rel_error, 3e-6, 1e-9);
+  rounded[3] = rounded[3].get<double>() + 1e-3;  // 1e-3 of the tensor: an error, not rounding
+  answer["cases"][0]["grad"]["A1"] = rounded;
+  EXPECT_FALSE(agreement().ok());
+}
+

@@ -1,8 +1,24 @@
 // The math of test-time learning pinned to an independent implementation: solves the problems of
 // a `ttvla-ppo-reference/1` file (tests/data/ppo_lora_reference.json, made with PyTorch autograd in
-// float64; format in its README) with the project's own code (ttvla_policy's LoraLinear, AdamW and
-// clip_grad_norm, this library's PPO and GAE), and compares answers with the file's expected values.
-// Shared by the reference unit test and `ttvla verify-reference`.
+// float64) with the project's own code (ttvla_policy's LoraLinear, AdamW and clip_grad_norm, this
+// library's PPO and GAE), and compares answers with the file's expected values. Shared by the
+// reference unit test and `ttvla verify-reference`.
+//
+// The format (JSON; matrices are flat row-major arrays of numbers):
+//   {"format": "ttvla-ppo-reference/1", "seed": N, "made_with": "...",
+//    "cases": [{
+//      "mode": "ratio_one" | "clipped",      (logp_old equal to the policy's, or apart from it)
+//      "shapes": {d_in, d_hidden, dims, bins, rank, batch},
+//      "hyper": {alpha, clip_eps, lr, weight_decay, betas: [b1, b2], adam_eps, max_grad_norm},
+//      "inputs": {W1 (d_hidden x d_in), b1, W2 (dims*bins x d_hidden), b2,
+//                 A1 (rank x d_in), B1 (d_hidden x rank), A2 (rank x d_hidden), B2 (dims*bins x rank),
+//                 x (batch x d_in), actions (batch x dims, bin indices), advantage (batch), logp_old (batch)},
+//      "expected": {logp, ratio, clipped_fraction, loss, grad: {A1, B1, A2, B2},
+//                   grad_norm_before_clip, after_adamw: {A1, B1, A2, B2}}}, ...],   (optional)
+//    "gae": [{T, gamma, lambda, horizon, rewards (T), values (T + 1), expected_advantage (T)}, ...]}
+// The network is h = relu(fc1(x)), z = fc2(h), logp = sum_d log_softmax(z_d)[a_d], with LoRA
+// W' = W + (alpha / rank) B A on fc1 and fc2; one clipped-PPO step (value-free), gradient norm
+// clipping, then one AdamW step.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -26,15 +42,16 @@ struct ReferenceAgreement {
   size_t count = 0;           // numbers compared
   size_t failures = 0;        // numbers outside the tolerance (or missing / mis-shaped answers)
   double max_abs_error = 0.0;
-  double max_rel_error = 0.0;  // over numbers with |expected| >= abs_tol
-  double max_tolerance_used = 0.0;  // max |error| / max(rel_tol |expected|, abs_tol): <= 1 agrees
+  double max_rel_error = 0.0;  // max |error| / max|expected| over the quantity (normwise)
+  double max_tolerance_used = 0.0;  // max |error| / max(rel_tol max|expected|, abs_tol): <= 1 agrees
   bool ok() const { return failures == 0; }
 };
 
 // Walks every expected value of `in` (cases[i].expected.*, gae[i].expected_advantage; problems
-// without one are skipped) and compares the answer at the same key: a number agrees when
-// |answer - expected| <= max(rel_tol * |expected|, abs_tol). A missing or mis-shaped answer is a
-// failure of its key.
+// without one are skipped) and compares the answer at the same key, normwise: every number of a
+// quantity agrees when |answer - expected| <= max(rel_tol * max|expected of the quantity|,
+// abs_tol), so float32 rounding of elements far below their tensor's largest passes and an
+// error on the tensor's scale does not. A missing or mis-shaped answer is a failure of its key.
 std::vector<ReferenceAgreement> compare_reference(const nlohmann::json& in, const nlohmann::json& answers,
                                                   double rel_tol = 1e-4, double abs_tol = 1e-6);
 
