@@ -79,7 +79,7 @@ struct EvalOptions {
     learner::DeployConfig config;  // its defaults are the learner's
     int epochs = 1;
     std::string credit = learner::credit_name(config.credit);
-    // As ttvla-learner arguments; also what the workers of --workers pass on.
+    // As ttvla-learner arguments.
     std::vector<std::string> learner_args() const {
       const auto& c = config;
       return {"--lr", exact(c.lr), "--epochs", std::to_string(epochs), "--credit", credit,
@@ -107,26 +107,26 @@ orchestrator::ShardPlan shard_plan(const EvalOptions& o, int shards) {
   return {.trials = o.trials, .count = shards, .by_task = carries_adapter(o)};
 }
 
-// The options as `ttvla eval` arguments, for the worker processes of --workers (all but --out,
-// --domain, --workers and the shard, which the caller sets per worker).
-std::vector<std::string> to_args(const EvalOptions& o) {
-  std::vector<std::string> a = {"eval", "--catalog", o.files.catalog, "--tasks", o.files.tasks, "--policy", o.policy,
-                                "--suite", o.suite, "--trials", std::to_string(o.trials), "--seed", std::to_string(o.seed),
-                                "--arms", o.arms, "--mode", o.mode, "--horizon", std::to_string(o.horizon_steps),
-                                "--episode-timeout", exact(o.episode_timeout_s), "--weights", o.weights,
-                                "--temperature", exact(o.temperature), "--estimator", o.estimator,
-                                "--progress-weights", o.progress_weights,
-                                "--update-interval", std::to_string(o.update_interval), "--lr", exact(o.lr),
-                                "--epochs", std::to_string(o.epochs), "--advantage", o.advantage,
-                                "--restarts", std::to_string(o.restarts), "--retries", std::to_string(o.retries),
-                                "--services", o.services};
-  // The deploy settings as this command's --deploy-* options.
-  const auto deploy = o.deploy.learner_args();
-  for (size_t i = 0; i + 1 < deploy.size(); i += 2) a.insert(a.end(), {"--deploy-" + deploy[i].substr(2), deploy[i + 1]});
-  if (o.greedy) a.push_back("--greedy");
-  if (o.continual) a.push_back("--continual");
-  if (o.resume) a.push_back("--resume");
-  return a;
+// The command's options as `ttvla eval` arguments for the workers of --workers, from the parse
+// itself (so an option is defined once, in add_eval_options): each option given on the command
+// line with its values, every other one with its default (`ttvla up`'s own defaults reach its
+// workers too), flags only when given; not those the caller sets per worker.
+std::vector<std::string> worker_args(const CLI::App& command) {
+  static const std::set<std::string> per_worker = {"--out", "--domain", "--workers", "--shard", "--help"};
+  std::vector<std::string> args = {"eval"};
+  for (const CLI::Option* option : command.get_options()) {
+    const std::string name = option->get_name();
+    if (name.rfind("--", 0) != 0 || per_worker.count(name) > 0) continue;
+    if (option->get_expected_min() == 0) {  // a flag
+      if (option->count() > 0) args.push_back(name);
+      continue;
+    }
+    const std::vector<std::string> values =
+        option->count() > 0 ? option->results() : std::vector<std::string>{option->get_default_str()};
+    for (const auto& value : values)
+      if (!value.empty()) args.insert(args.end(), {name, value});
+  }
+  return args;
 }
 
 nlohmann::json report_header(const EvalOptions& o) {
@@ -422,7 +422,7 @@ void run_eval(const EvalOptions& o) {
 
 // --workers N: N `ttvla eval` processes, each with its own services on a DDS domain of its own
 // and an N-th of the episodes (OUT/workers/<i>), merged into OUT when all are done.
-void run_eval_workers(const EvalOptions& o) {
+void run_eval_workers(const EvalOptions& o, const CLI::App& command) {
   if (o.services != "local") throw std::invalid_argument("--workers starts its own services: it needs --services local");
   const std::vector<std::string> arms = split(o.arms, ',');
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
@@ -437,7 +437,7 @@ void run_eval_workers(const EvalOptions& o) {
   if (o.resume) orchestrator::distribute_to_workers(merged_path, worker_logs, tasks, o.seed, shard_plan(o, o.workers));
   std::vector<std::unique_ptr<ChildProcess>> workers;
   for (int i = 0; i < o.workers; ++i) {
-    std::vector<std::string> args = to_args(o);
+    std::vector<std::string> args = worker_args(command);
     const std::string dir = o.out + "/workers/" + std::to_string(i);
     args.insert(args.end(), {"--out", dir, "--domain", std::to_string((base + i) % 233), "--shard",
                              std::to_string(i) + "/" + std::to_string(o.workers)});
@@ -549,10 +549,10 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
 }  // namespace
 
 // The eval and up commands: one worker group here, or --workers N of them as child processes.
-void run_eval_command(const EvalOptions& o) {
+void run_eval_command(const EvalOptions& o, const CLI::App& command) {
   install_shutdown_handlers();
   if (o.workers > 1)
-    run_eval_workers(o);
+    run_eval_workers(o, command);
   else
     run_eval(o);
 }
@@ -562,7 +562,7 @@ void add_eval_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("eval", "run a suite through DDS and write DIR/results.json");
   add_eval_options(cmd, *opts);
   cmd->add_option("--out", opts->out, "output folder")->required();
-  cmd->callback([opts] { run_eval_command(*opts); });
+  cmd->callback([opts, cmd] { run_eval_command(*opts, *cmd); });
 }
 
 void add_up_command(CLI::App& app) {
@@ -575,7 +575,7 @@ void add_up_command(CLI::App& app) {
   CLI::App* cmd = app.add_subcommand("up", "the main job: the four services on this host, baseline and TT-VLA on the unseen suite");
   add_eval_options(cmd, *opts);
   cmd->add_option("--out", opts->out, "output folder")->capture_default_str();
-  cmd->callback([opts] { run_eval_command(*opts); });
+  cmd->callback([opts, cmd] { run_eval_command(*opts, *cmd); });
 }
 
 }  // namespace ttvla::cli
