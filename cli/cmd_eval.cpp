@@ -476,7 +476,7 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_flag("--greedy", o.greedy, "--policy vla: argmax actions instead of sampling");
   cmd->add_flag("--continual", o.continual,
                 "--arms ttvla: keep the adapter (and the learner's optimiser) from one episode of a task to the next, "
-                "in the order of the seeds; each task, and each worker's share of it, starts from the shipped policy");
+                "in the order of the seeds; each task starts from the shipped policy (--workers gives each worker whole tasks)");
   cmd->add_option("--estimator", o.estimator, "--arms ttvla: progress estimator of the reward service (learned: pixels and instruction; oracle: sim state); external: start none and wait for your own (docs/PROGRESS.md)")
       ->check(CLI::IsMember({"learned", "oracle", "external"}))->capture_default_str();
   cmd->add_option("--progress-weights", o.progress_weights, "--estimator learned: the estimator's weights")

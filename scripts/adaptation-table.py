@@ -3,8 +3,10 @@
 
 Per task and per group (the paper's Table 1 groups): successes, the paired difference in points
 with its 95% normal interval, the discordant pairs and McNemar's exact p; pooled over all tasks
-the same, on all seeds and on each task's later half; and the pairs a given effect would need
-at 80% power (two-sided 5%, McNemar, Connor's approximation) at the run's discordance.
+the same, on all seeds and on each task's later half; learning curves per group (success per
+block of 20 episodes of each task in seed order, with 95% Wilson intervals); and the pairs a given
+effect would need at 80% power (two-sided 5%, McNemar, Connor's approximation) at the run's
+discordance.
 Usage: scripts/adaptation-table.py DIR [EFFECT_POINTS]   (default effect 2.1, the paper's mean gain)
 """
 import json
@@ -45,6 +47,29 @@ def paired(pairs):
 def row(label, pairs):
     n, sb, sa, mean, lo, hi, b, c, p = paired(pairs)
     return f"| {label} | {n} | {sb} | {sa} | {100 * mean:+.1f} ({100 * lo:+.1f} to {100 * hi:+.1f}) | {b} / {c} | {p:.3g} |"
+
+
+def wilson(k, n):
+    if n == 0:
+        return 0.0, 1.0
+    p, z2 = k / n, Z95 ** 2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def curve(outcomes_by_task, block=20):
+    """Success per block of `block` episodes of each task (seed order), pooled over the tasks."""
+    blocks = defaultdict(list)
+    for outcomes in outcomes_by_task:
+        for i, o in enumerate(outcomes):
+            blocks[i // block].append(o)
+    cells = []
+    for b in sorted(blocks):
+        k, n = sum(blocks[b]), len(blocks[b])
+        lo, hi = wilson(k, n)
+        cells.append(f"{100 * k / n:.0f} ({100 * lo:.0f}-{100 * hi:.0f})")
+    return cells
 
 
 def pairs_needed(discordance, effect):
@@ -92,6 +117,14 @@ def main():
             need = pairs_needed((b + c) / n, effect)
             print(f"\nDiscordance {100 * (b + c) / n:.1f}% of pairs: a +{100 * effect:.1f}-point effect needs about "
                   f"{need:,.0f} pairs for 80% power (McNemar, 5% two-sided).")
+        print(f"\nSuccess per block of 20 episodes of each task in seed order, % (95% Wilson interval):\n")
+        for name, members in GROUPS + [("All", tasks)]:
+            present = [t for t in members if t in tasks]
+            if not present:
+                continue
+            for who in ("baseline", arm):
+                outcomes = [[by[(t, who)][s] for s in sorted(by.get((t, who), {}))] for t in present]
+                print(f"- {name}, {who}: " + ", ".join(curve(outcomes)))
 
 
 if __name__ == "__main__":

@@ -45,29 +45,6 @@ struct Options {
   int frame_w = 0, frame_h = 0;
 };
 
-// Counts by reason, with the first few of each reason logged.
-class ReasonCounter {
- public:
-  explicit ReasonCounter(std::string what) : what_(std::move(what)) {}
-  void count(const std::string& reason, const std::string& detail) {
-    if (++counts_[reason] <= 5) spdlog::warn("{} rejected ({}): {}", what_, reason, detail);
-  }
-  uint64_t total() const {
-    uint64_t n = 0;
-    for (const auto& [k, v] : counts_) n += v;
-    return n;
-  }
-  std::string summary() const {
-    std::string s;
-    for (const auto& [k, v] : counts_) s += (s.empty() ? "" : ", ") + k + " " + std::to_string(v);
-    return s.empty() ? "none" : s;
-  }
-
- private:
-  std::string what_;
-  std::map<std::string, uint64_t> counts_;
-};
-
 class InferenceService {
  public:
   InferenceService(const Options& o, policy::Actor actor)
@@ -162,17 +139,20 @@ class InferenceService {
     const std::string what = "LoraDelta version " + std::to_string(d->version()) + " of episode " +
                              std::to_string(d->episode_id());
     if (d->base_model_id() != actor_.base_model_id())
-      return bad_adapters_.count("base_model_id", what + " is for base model " + d->base_model_id() + ", this is " +
-                                                      actor_.base_model_id()), false;
+      return bad_adapters_.count({"base_model_id", what + " is for base model " + d->base_model_id() +
+                                                       ", this is " + actor_.base_model_id()}),
+             false;
     if (!continual_ && d->episode_id() != episode_)
-      return bad_adapters_.count("other_episode", what + ": the current episode is " + std::to_string(episode_)), false;
+      return bad_adapters_.count({"other_episode", what + ": the current episode is " + std::to_string(episode_)}),
+             false;
     if (d->version() <= adapter_version_)
-      return bad_adapters_.count("stale_version", what + ": the current adapter is version " +
-                                                      std::to_string(adapter_version_)), false;
+      return bad_adapters_.count({"stale_version", what + ": the current adapter is version " +
+                                                       std::to_string(adapter_version_)}),
+             false;
     try {
       actor_.set_adapter(bridge::adapter_from_lora_delta(*d), what);
     } catch (const std::exception& e) {
-      return bad_adapters_.count("adapter_layout", e.what()), false;
+      return bad_adapters_.count({"adapter_layout", e.what()}), false;
     }
     adapter_version_ = d->version();
     ++adapters_applied_;
@@ -230,8 +210,8 @@ class InferenceService {
                                             static_cast<int>(obs.height()), obs.proprio().data(), options_.frame_w,
                                             options_.frame_h);
     if (!reason.empty())
-      return bad_observations_.count("bad_input", "observation (episode " + std::to_string(obs.episode_id()) +
-                                                      ", step " + std::to_string(obs.step()) + "): " + reason);
+      return bad_observations_.count({"bad_input", "observation (episode " + std::to_string(obs.episode_id()) +
+                                                           ", step " + std::to_string(obs.step()) + "): " + reason});
     const std::string_view instruction(obs.instruction().c_str());  // no copy per step
     if (obs.episode_id() != episode_) {
       start_episode(obs.episode_id());
@@ -283,7 +263,7 @@ class InferenceService {
   uint32_t horizon_ = 0;  // of the current episode; 0 when its command was not seen
   uint32_t adapter_version_ = 0;
   uint64_t actions_written_ = 0, adapters_applied_ = 0, adapter_timeouts_ = 0;
-  ReasonCounter bad_observations_{"observation"}, bad_adapters_{"adapter"};
+  dds::RejectStats bad_observations_{"observation"}, bad_adapters_{"adapter"};  // the service's own checks
 };
 
 }  // namespace

@@ -62,22 +62,22 @@ int run_learned(const std::string& weights) {
   spdlog::info("ready on domain {}: estimator learned ({}, model_id {})", participant.domain_id(), weights,
                net.model_id());
   msg::Observation o;
-  uint64_t published = 0, episode = 0, rejected = 0;
+  uint64_t published = 0, episode = 0;
+  dds::RejectStats rejected("observation");  // this service's own checks, by reason
   int64_t last_step = -1;
   bool in_episode = false;
   constexpr size_t kRememberedEpisodes = 64;
   std::vector<uint64_t> finished;  // recent episode ids (bounded), to reject their late samples
   finished.reserve(kRememberedEpisodes + 1);
-  auto reject = [&](const std::string& why) {
-    ++rejected;
-    spdlog::warn("observation (episode {}, step {}) rejected: {}", o.episode_id(), o.step(), why);
+  auto reject = [&](const char* reason, const std::string& why) {
+    rejected.count({reason, "episode " + std::to_string(o.episode_id()) + ", step " + std::to_string(o.step()) + ": " + why});
   };
   while (!shutdown_requested()) {
     if (!observations.take(o, std::chrono::milliseconds(200))) continue;
     const auto received = Clock::now();
     if (!in_episode || o.episode_id() != episode) {
       if (std::find(finished.begin(), finished.end(), o.episode_id()) != finished.end()) {
-        reject("its episode has ended");
+        reject("ended_episode", "its episode has ended");
         continue;
       }
       if (in_episode) {
@@ -87,7 +87,7 @@ int run_learned(const std::string& weights) {
       try {
         estimator.reset(o.instruction().to_string());
       } catch (const std::exception& e) {
-        reject(e.what());
+        reject("bad_instruction", e.what());
         in_episode = false;
         continue;
       }
@@ -95,14 +95,14 @@ int run_learned(const std::string& weights) {
       episode = o.episode_id(), in_episode = true, last_step = -1;
     }
     if (static_cast<int64_t>(o.step()) <= last_step) {
-      reject("step " + std::to_string(o.step()) + " after step " + std::to_string(last_step) + " (duplicate or late)");
+      reject("stale_step", "after step " + std::to_string(last_step) + " (duplicate or late)");
       continue;
     }
     float p = 0;
     try {
       p = estimator.score(o.pixels().data(), static_cast<int>(o.width()), static_cast<int>(o.height()));
     } catch (const std::exception& e) {
-      reject(e.what());
+      reject("bad_frame", e.what());
       continue;
     }
     last_step = o.step();
@@ -114,8 +114,8 @@ int run_learned(const std::string& weights) {
     out.latency_us(micros_since(received));
     if (progress.write(out)) ++published;
   }
-  spdlog::info("shutting down: {} progress messages; {} observations rejected here, {} by the reader", published,
-               rejected, observations.reject_count());
+  spdlog::info("shutting down: {} progress messages; observations rejected here: {}; by the reader: {}", published,
+               rejected.summary(), observations.reject_count());
   return 0;
 }
 

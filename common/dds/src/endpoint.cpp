@@ -66,6 +66,12 @@ std::map<std::string, uint64_t> RejectStats::by_reason() const {
   return state_->by_reason;
 }
 
+std::string RejectStats::summary() const {
+  std::string s;
+  for (const auto& [reason, n] : by_reason()) s += (s.empty() ? "" : ", ") + reason + " " + std::to_string(n);
+  return s.empty() ? "none" : s;
+}
+
 namespace {
 
 template <typename T>

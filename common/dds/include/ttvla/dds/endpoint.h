@@ -49,6 +49,8 @@ class RejectStats {
   void count(const Rejection& rejection);
   uint64_t total() const;
   std::map<std::string, uint64_t> by_reason() const;
+  // "reason n, reason n" (by reason), or "none": what a service prints when it shuts down.
+  std::string summary() const;
 
   static constexpr uint64_t kLoggedPerReason = 5;
 
