@@ -8,7 +8,11 @@
 #   - calib_shift-ttvla:    ttvla (the paper's per-episode learner at its settings), seeds 0..199;
 #   - calib_shift-entropy:  the Tent-style baseline (--advantage entropy), seeds 0..199;
 #   - calib_shift-learned:  deploy with the learned progress estimator, seeds 0..199;
-# each of the last four paired with the first folder's baseline episodes, copied in (lockstep
+#   - unseen:               the 15 unseen tasks, baseline, deploy and ttvla on seeds 0..99 each,
+#                           oracle estimator, two workers (each runs whole tasks, so every task's
+#                           deploy learner sees its 100 episodes in seed order); its tables by
+#                           scripts/adaptation-table.py;
+# each of calib_shift's last four paired with the first folder's baseline episodes, copied in (lockstep
 # episodes are deterministic). Every run resumes, so the script can be stopped and started again;
 # a resumed run that finds every episode on record writes its folder's report again.
 # Usage: scripts/adaptation.sh [OUT]
@@ -40,4 +44,8 @@ with_baseline "$out/calib_shift-entropy" 200
 with_baseline "$out/calib_shift-learned" 200
 "$bin" eval --policy vla --suite calib_shift --seed 0 --estimator learned --resume --arms baseline,deploy --trials 200 \
   --out "$out/calib_shift-learned"
-echo "results: $out/calib_shift*/results.md (learning curves, second-half comparisons), kl.png"
+"$bin" eval --policy vla --suite unseen --seed 0 --trials 100 --estimator oracle --resume --arms baseline,deploy,ttvla \
+  --workers 2 --out "$out/unseen"
+./scripts/adaptation-table.py "$out/unseen" > "$out/unseen/paired.md"
+echo "results: $out/calib_shift*/results.md and $out/unseen/results.md (learning curves, second-half comparisons), kl.png;"
+echo "         $out/unseen/paired.md (per task, group and pooled, against the baseline)"
