@@ -71,7 +71,8 @@ EpisodeOutcome EpisodeClient::run(const EpisodeSpec& spec, const std::function<s
       rec.reason = out.disruption;
       break;
     }
-    if (shutdown_requested()) throw std::runtime_error("interrupted during an episode");
+    if (shutdown_requested())
+      throw std::runtime_error("interrupted during an episode; the finished ones are on record (--resume continues)");
     if (Clock::now() - started > std::chrono::duration<double>(spec.timeout_s)) {
       rec.reason = "no final status within " + std::to_string(spec.timeout_s) + " s";
       break;
