@@ -96,15 +96,29 @@ struct EvalOptions {
   int shard_index = 0, shard_count = 1;  // this process runs episodes index % count == index
 };
 
-// Whether an arm of the run keeps its adapter from one episode of a task to the next (deploy;
-// ttvla with --continual): then each shard runs whole tasks (orchestrator::ShardPlan).
-bool carries_adapter(const EvalOptions& o) {
-  const std::string arms = "," + o.arms + ",";
-  return arms.find(",deploy,") != std::string::npos || (o.continual && arms.find(",ttvla,") != std::string::npos);
+// Whether `arm` keeps its adapter from one episode of a task to the next: deploy always, ttvla
+// with --continual.
+bool carries_adapter(const EvalOptions& o, const std::string& arm) {
+  return arm == "deploy" || (o.continual && arm == "ttvla");
 }
 
+std::vector<std::string> split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  size_t start = 0;
+  while (start <= s.size()) {
+    const size_t end = s.find(sep, start);
+    out.push_back(s.substr(start, end == std::string::npos ? std::string::npos : end - start));
+    if (end == std::string::npos) break;
+    start = end + 1;
+  }
+  return out;
+}
+
+// Each shard runs whole tasks when an arm carries its adapter across a task's episodes.
 orchestrator::ShardPlan shard_plan(const EvalOptions& o, int shards) {
-  return {.trials = o.trials, .count = shards, .by_task = carries_adapter(o)};
+  const auto arms = split(o.arms, ',');
+  const bool by_task = std::any_of(arms.begin(), arms.end(), [&](const auto& arm) { return carries_adapter(o, arm); });
+  return {.trials = o.trials, .count = shards, .by_task = by_task};
 }
 
 // The command's options as `ttvla eval` arguments for the workers of --workers, from the parse
@@ -169,18 +183,6 @@ void print_table(const std::vector<std::string>& tasks, const std::vector<std::s
   }
 }
 
-std::vector<std::string> split(const std::string& s, char sep) {
-  std::vector<std::string> out;
-  size_t start = 0;
-  while (start <= s.size()) {
-    const size_t end = s.find(sep, start);
-    out.push_back(s.substr(start, end == std::string::npos ? std::string::npos : end - start));
-    if (end == std::string::npos) break;
-    start = end + 1;
-  }
-  return out;
-}
-
 // results.json, .csv, .md and plots of `records` in o.out, and the table on stdout.
 void finish_report(const EvalOptions& o, const sim::TaskSuite& suite, const std::vector<std::string>& tasks,
                    const std::vector<std::string>& arms, const std::vector<EpisodeRecord>& records) {
@@ -236,18 +238,18 @@ void run_eval(const EvalOptions& o) {
   // --services external starts nothing: the sim and the policy (and for a learning arm the
   // reward and the learner) join the domain from wherever they run.
   Supervisor services(executable_dir(), o.restarts);
+  auto log_of = [&](const std::string& name) { return o.out + "/logs/" + name + ".log"; };
   const std::string policy_service = o.policy == "expert" ? "ttvla-expert" : "ttvla-inference";
   if (!external) {
     services.start(Supervisor::Scope::run, "ttvla-sim", {"--catalog", o.files.catalog, "--tasks", o.files.tasks},
-                   o.out + "/logs/ttvla-sim.log");
+                   log_of("ttvla-sim"));
     if (o.policy == "expert") {
-      services.start(Supervisor::Scope::run, policy_service, {"--catalog", o.files.catalog},
-                     o.out + "/logs/ttvla-expert.log");
+      services.start(Supervisor::Scope::run, policy_service, {"--catalog", o.files.catalog}, log_of(policy_service));
     } else {
       std::vector<std::string> args = {"--weights", o.weights, "--temperature", exact(o.temperature)};
       if (o.greedy) args.push_back("--greedy");
       args.insert(args.end(), {"--update-interval", std::to_string(o.update_interval)});
-      services.start(Supervisor::Scope::run, policy_service, args, o.out + "/logs/ttvla-inference.log");
+      services.start(Supervisor::Scope::run, policy_service, args, log_of(policy_service));
     }
   }
   orchestrator::EpisodeClient client(static_cast<uint32_t>(domain));
@@ -310,7 +312,7 @@ void run_eval(const EvalOptions& o) {
     if (learns(arm) && !external) {
       if (o.estimator != "external")  // external: the user's own publisher of ttvla/progress joins
         services.start(Supervisor::Scope::arm, "ttvla-reward", {"--estimator", o.estimator, "--weights", o.progress_weights},
-                       o.out + "/logs/ttvla-reward.log");
+                       log_of("ttvla-reward"));
       update_log.emplace(o.out + "/logs/" + arm + "-updates.jsonl");
       std::vector<std::string> args = {"--weights", o.weights, "--update-interval", std::to_string(o.update_interval),
                                        "--diagnostics", update_log->path(), "--mode", arm};
@@ -320,7 +322,7 @@ void run_eval(const EvalOptions& o) {
       } else {
         args.insert(args.end(), {"--lr", exact(o.lr), "--epochs", std::to_string(o.epochs), "--advantage", o.advantage});
       }
-      services.start(Supervisor::Scope::arm, "ttvla-learner", args, o.out + "/logs/" + arm + "-learner.log");
+      services.start(Supervisor::Scope::arm, "ttvla-learner", args, log_of(arm + "-learner"));
     }
     // The process of a warm-up's suspect, when this run started it.
     auto local_service = [&](orchestrator::WarmupSuspect suspect) -> ChildProcess* {
@@ -393,9 +395,8 @@ void run_eval(const EvalOptions& o) {
         if (plan.shard_of(task_index, static_cast<uint64_t>(trial)) != o.shard_index) continue;
         const uint64_t seed = o.seed + static_cast<uint64_t>(trial);
         if (ledger.has({task, arm, seed})) continue;
-        // --continual: every episode of the task after the first this run starts keeps the
-        // adapter; deploy: always so.
-        const bool continual = ((o.continual && arm == "ttvla") || arm == "deploy") && run_of_task++ > 0;
+        // Every episode of the task after the first this run starts keeps the adapter.
+        const bool continual = carries_adapter(o, arm) && run_of_task++ > 0;
         const orchestrator::EpisodeSpec spec{.suite = o.suite, .task = task, .arm = arm, .policy = o.policy, .seed = seed,
                                              .horizon_steps = o.horizon_steps, .continual = continual,
                                              .realtime = o.mode == "realtime", .timeout_s = o.episode_timeout_s};

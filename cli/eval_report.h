@@ -24,7 +24,6 @@
 namespace ttvla::cli {
 
 using orchestrator::EpisodeRecord;
-using orchestrator::read_episode_records;
 
 using TaskGroups = std::vector<std::pair<std::string, std::vector<std::string>>>;  // (group, tasks)
 

@@ -12,7 +12,6 @@
 namespace ttvla::cli {
 
 using orchestrator::start_service;
-using ttvla::ChildProcess;
 
 // Folder of the ttvla executables: $TTVLA_BIN_DIR, else the folder of the running `ttvla`.
 std::string executable_dir();

@@ -87,19 +87,16 @@ RunLedger::RunLedger(std::string path, bool resume) : path_(std::move(path)) {
       std::filesystem::rename(path_ + ".tmp", path_);
     }
   }
-  for (const auto& r : records_) on_record_.insert(key_of(r));
+  for (const auto& r : records_) on_record_.insert(key_of(r)), successes_ += r.success;
   out_.open(path_, std::ios::app);
   if (!out_) throw std::runtime_error("cannot open " + path_ + " for appending");
-}
-
-int RunLedger::successes() const {
-  return static_cast<int>(std::count_if(records_.begin(), records_.end(), [](const auto& r) { return r.success; }));
 }
 
 void RunLedger::append(const EpisodeRecord& record) {
   out_ << record.to_json().dump() << std::endl;
   if (!out_) throw std::runtime_error("cannot append to " + path_);
   on_record_.insert(key_of(record));
+  successes_ += record.success;
   records_.push_back(record);
 }
 

@@ -62,7 +62,7 @@ class RunLedger {
   const std::vector<EpisodeRecord>& records() const { return records_; }
   size_t dropped_unfinished() const { return dropped_; }
   bool has(const EpisodeKey& key) const { return on_record_.count(key) > 0; }
-  int successes() const;
+  int successes() const { return successes_; }
   // Appends `record` (flushed: a run stopped at any moment keeps every episode it finished).
   void append(const EpisodeRecord& record);
 
@@ -70,6 +70,7 @@ class RunLedger {
   std::string path_;
   std::vector<EpisodeRecord> records_;
   std::set<EpisodeKey> on_record_;
+  int successes_ = 0;
   size_t dropped_ = 0;
   std::ofstream out_;
 };
