@@ -8,6 +8,8 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config git ca-certificates
   # DDS: Fast DDS 2.9, its code generator (Java) and the CLI (shm clean, discovery server)
   libfastrtps-dev libfastcdr-dev fastddsgen fastdds-tools default-jre-headless
+  # another vendor's DDS for the interop tests (tests/interop): Cyclone's idlc and C library
+  cyclonedds-dev cyclonedds-tools
   # numeric, physics, assets, rendering
   libeigen3-dev libode-dev libassimp-dev libosmesa6-dev libopencv-dev
   # plumbing

@@ -43,7 +43,7 @@ int main(int argc, char** argv) {
       msg::Progress& p = progress.sample();
       p.episode_id(o.episode_id());
       p.step(o.step());
-      p.progress(static_cast<float>(std::min(1.0, accumulated / motion_full)));
+      p.estimate(static_cast<float>(std::min(1.0, accumulated / motion_full)));
       p.estimator("opencv-motion");
       p.latency_us(static_cast<uint32_t>(std::chrono::duration_cast<std::chrono::microseconds>(
                                              std::chrono::steady_clock::now() - received).count()));

@@ -50,7 +50,7 @@ EpisodeOutcome EpisodeClient::run(const EpisodeSpec& spec, const std::function<s
   auto keep_progress = [&rec](const msg::Progress& p) {
     if (p.episode_id() != rec.episode_id) return;
     if (rec.progress.size() <= p.step()) rec.progress.resize(p.step() + 1, -1.0f);
-    rec.progress[p.step()] = p.progress();
+    rec.progress[p.step()] = p.estimate();
   };
   auto take_actions = [&] {
     while (actions_.try_take(action)) {

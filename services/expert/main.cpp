@@ -83,7 +83,7 @@ int main(int argc, char** argv) {
       msg::Action& out = writer.sample();
       out.episode_id(s.episode_id());
       out.step(s.step());
-      for (int d = 0; d < sim::kActionDims; ++d) out.action()[d] = static_cast<float>(a.values[d]);
+      for (int d = 0; d < sim::kActionDims; ++d) out.control()[d] = static_cast<float>(a.values[d]);
       out.logp(0.0f);  // deterministic policy: the chosen action has probability 1
       out.adapter_version(0);
       out.latency_us(static_cast<uint32_t>(std::chrono::duration_cast<std::chrono::microseconds>(

@@ -235,7 +235,7 @@ class InferenceService {
     a.step(obs.step());
     for (int d = 0; d < policy::ActionTokenizer::kDims; ++d) {
       a.tokens()[d] = static_cast<uint8_t>(r.tokens[d]);
-      a.action()[d] = r.action[d];
+      a.control()[d] = r.action[d];
     }
     a.logp(r.logp);
     a.adapter_version(adapter_version_);

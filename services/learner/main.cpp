@@ -174,7 +174,7 @@ class LearnerService {
 
   void on_progress(const msg::Progress& p) {
     if (!ensure_episode(p.episode_id())) return count(learner::Verdict::old_episode, bad_progress_, p.episode_id(), p.step());
-    count(learner_.add_progress({p.episode_id(), p.step(), p.progress()}), bad_progress_, p.episode_id(), p.step());
+    count(learner_.add_progress({p.episode_id(), p.step(), p.estimate()}), bad_progress_, p.episode_id(), p.step());
   }
 
   void publish_updates() {

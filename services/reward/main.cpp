@@ -41,7 +41,7 @@ int run_oracle() {
     msg::Progress& p = progress.sample();
     p.episode_id(s.episode_id());
     p.step(s.step());
-    p.progress(s.staged_progress());
+    p.estimate(s.staged_progress());
     p.estimator("oracle");
     p.latency_us(micros_since(received));
     if (progress.write(p)) ++published;
@@ -109,7 +109,7 @@ int run_learned(const std::string& weights) {
     msg::Progress& out = progress.sample();
     out.episode_id(o.episode_id());
     out.step(o.step());
-    out.progress(p);
+    out.estimate(p);
     out.estimator("learned");
     out.latency_us(micros_since(received));
     if (progress.write(out)) ++published;

@@ -148,7 +148,7 @@ class SimService {
         ++stale_actions_;  // an answer to another episode or step (late, duplicate, foreign)
         continue;
       }
-      for (int d = 0; d < sim::kActionDims; ++d) out->values[d] = a.action()[d];
+      for (int d = 0; d < sim::kActionDims; ++d) out->values[d] = a.control()[d];
       return ActionWait::received;
     }
     return ActionWait::timed_out;
@@ -163,7 +163,7 @@ class SimService {
         ++stale_actions_;
         continue;
       }
-      for (int d = 0; d < sim::kActionDims; ++d) out->values[d] = a.action()[d];
+      for (int d = 0; d < sim::kActionDims; ++d) out->values[d] = a.control()[d];
       got = true;
     }
     return got;

@@ -159,7 +159,7 @@ TEST_F(DdsPubSub, EveryContractTypeArrivesIntact) {
   act.episode_id(3);
   act.step(9);
   act.tokens() = {1, 2, 3, 4, 5, 6, 255};
-  act.action() = {0.01f, -0.02f, 0.03f, 0.1f, -0.1f, 0.2f, -1.0f};
+  act.control() = {0.01f, -0.02f, 0.03f, 0.1f, -0.1f, 0.2f, -1.0f};
   act.logp(-7.5f);
   act.adapter_version(4);
   act.latency_us(1500);
@@ -171,7 +171,7 @@ TEST_F(DdsPubSub, EveryContractTypeArrivesIntact) {
   auto p = make_sample<msg::Progress>();
   p.episode_id(3);
   p.step(9);
-  p.progress(0.625f);
+  p.estimate(0.625f);
   p.estimator("oracle");
   ASSERT_TRUE(progress.write(p));
   msg::Progress p_in;

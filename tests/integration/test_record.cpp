@@ -52,7 +52,7 @@ msg::Action make_action(uint64_t episode, uint32_t step) {
   a.step(step);
   for (size_t d = 0; d < a.tokens().size(); ++d) {
     a.tokens()[d] = static_cast<uint8_t>(step * 7 + d);
-    a.action()[d] = 0.01f * static_cast<float>(step) - 0.1f * static_cast<float>(d);
+    a.control()[d] = 0.01f * static_cast<float>(step) - 0.1f * static_cast<float>(d);
   }
   a.logp(-1.5f - 0.25f * static_cast<float>(step));
   a.adapter_version(step / 8);
@@ -64,7 +64,7 @@ msg::Progress make_progress(uint64_t episode, uint32_t step) {
   auto p = dds::make_sample<msg::Progress>();
   p.episode_id(episode);
   p.step(step);
-  p.progress(0.05f * static_cast<float>(step));
+  p.estimate(0.05f * static_cast<float>(step));
   p.estimator("oracle");
   return p;
 }

@@ -295,7 +295,7 @@ TEST(Eval, AWarmUpThatFallsShortOfTheWholeLoopRunsAgain) {
       msg::Progress& p = progress.sample();
       p.episode_id(o.episode_id());
       p.step(o.step());
-      p.progress(0.5f);
+      p.estimate(0.5f);
       p.estimator("test");
       p.latency_us(0);
       (void)progress.write(p);

@@ -119,7 +119,7 @@ TEST_F(InferenceServiceTest, ServesRejectsAndAppliesAdaptersThroughDds) {
   ASSERT_TRUE(ask(observations, actions, observation(1, 0), a));
   EXPECT_EQ(a.adapter_version(), 0u);
   EXPECT_LT(a.logp(), 0.0f);
-  for (int d = 0; d < 7; ++d) EXPECT_TRUE(std::isfinite(a.action()[d]));
+  for (int d = 0; d < 7; ++d) EXPECT_TRUE(std::isfinite(a.control()[d]));
   const msg::Action base_step0 = a;
 
   // Bad observations: a frame of another size, NaN proprioception (a foreign writer), then a good one.

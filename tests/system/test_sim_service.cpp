@@ -169,10 +169,10 @@ TEST_F(SimServiceTest, InvalidActionsAreRejectedAndTheEpisodeGoesOn) {
     auto nan_action = ttvla::dds::make_sample<msg::Action>();
     nan_action.episode_id(31);
     nan_action.step(t);
-    nan_action.action()[0] = std::numeric_limits<float>::quiet_NaN();
+    nan_action.control()[0] = std::numeric_limits<float>::quiet_NaN();
     ASSERT_TRUE(foreign.write(nan_action));
     auto old_schema = nan_action;
-    old_schema.action()[0] = 0.0f;
+    old_schema.control()[0] = 0.0f;
     old_schema.schema_version(0);
     ASSERT_TRUE(foreign.write(old_schema));
     auto other_episode = ttvla::dds::make_sample<msg::Action>();
@@ -183,7 +183,7 @@ TEST_F(SimServiceTest, InvalidActionsAreRejectedAndTheEpisodeGoesOn) {
     auto good = ttvla::dds::make_sample<msg::Action>();
     good.episode_id(31);
     good.step(t);
-    good.action()[6] = 1.0f;
+    good.control()[6] = 1.0f;
     ASSERT_TRUE(actions.write(good));
   }
   msg::EpisodeStatus status;

@@ -205,7 +205,7 @@ TEST_F(TtvlaLoop, LearnedEstimatorScoresEachFrameOnceAndRepeats) {
       if (!progress.take(m, 100ms) || m.episode_id() != id || m.step() > horizon) continue;
       EXPECT_EQ(m.estimator().to_string(), "learned");
       EXPECT_EQ(p[m.step()], -1.0f) << "step " << m.step() << " scored twice";
-      p[m.step()] = m.progress();
+      p[m.step()] = m.estimate();
     }
     return p;
   };
@@ -260,7 +260,7 @@ TEST_F(TtvlaLoop, AContinualEpisodeWhoseDataComesBeforeItsCommandKeepsCountingVe
         ASSERT_TRUE(commands.write(c));
       }
       auto p = ttvla::dds::make_sample<msg::Progress>();
-      p.episode_id(id), p.step(t), p.progress(0.05f * static_cast<float>(t % 7)), p.estimator("test");
+      p.episode_id(id), p.step(t), p.estimate(0.05f * static_cast<float>(t % 7)), p.estimator("test");
       ASSERT_TRUE(progress.write(p));
       if (t == horizon) break;
       auto a = ttvla::dds::make_sample<msg::Action>();

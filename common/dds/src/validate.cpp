@@ -184,7 +184,7 @@ std::optional<Rejection> validate(const msg::Observation& s) {
 
 std::optional<Rejection> validate(const msg::Action& s) {
   if (auto r = check_schema(s.schema_version())) return r;
-  if (auto r = check_all_finite("action", s.action())) return r;
+  if (auto r = check_all_finite("control", s.control())) return r;
   if (auto r = check_finite("logp", s.logp())) return r;
   // A log-probability of a discrete choice is <= 0 (a little slack for float rounding).
   if (s.logp() > 1e-4f) return reject(reason::kOutOfRange, "logp = " + std::to_string(s.logp()) + ", expected <= 0");
@@ -193,9 +193,9 @@ std::optional<Rejection> validate(const msg::Action& s) {
 
 std::optional<Rejection> validate(const msg::Progress& s) {
   if (auto r = check_schema(s.schema_version())) return r;
-  if (auto r = check_finite("progress", s.progress())) return r;
-  if (s.progress() < 0.0f || s.progress() > 1.0f)
-    return reject(reason::kOutOfRange, "progress = " + std::to_string(s.progress()) + ", expected [0, 1]");
+  if (auto r = check_finite("estimate", s.estimate())) return r;
+  if (s.estimate() < 0.0f || s.estimate() > 1.0f)
+    return reject(reason::kOutOfRange, "estimate = " + std::to_string(s.estimate()) + ", expected [0, 1]");
   return check_fixed("estimator", s.estimator(), true);
 }
 

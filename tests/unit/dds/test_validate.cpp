@@ -143,12 +143,12 @@ TEST(ObservationValidator, RejectsInvalidUtf8AndControlCharacters) {
 
 TEST(ActionValidator, AcceptsAndRejectsByField) {
   auto a = make_sample<msg::Action>();
-  a.action() = {0.01f, 0, 0, 0, 0, 0.1f, -1.0f};
+  a.control() = {0.01f, 0, 0, 0, 0, 0.1f, -1.0f};
   a.logp(-3.2f);
   EXPECT_EQ(reason_of(a), "valid");
-  a.action()[6] = kNaN;
+  a.control()[6] = kNaN;
   EXPECT_EQ(reason_of(a), reason::kNonFinite);
-  a.action()[6] = 1.0f;
+  a.control()[6] = 1.0f;
   a.logp(0.5f);  // a log-probability above 0
   EXPECT_EQ(reason_of(a), reason::kOutOfRange);
   a.logp(kNaN);
@@ -158,16 +158,16 @@ TEST(ActionValidator, AcceptsAndRejectsByField) {
 
 TEST(ProgressValidator, RejectsOutOfRangeAndMissingEstimator) {
   auto p = make_sample<msg::Progress>();
-  p.progress(0.4f);
+  p.estimate(0.4f);
   p.estimator("learned");
   EXPECT_EQ(reason_of(p), "valid");
-  p.progress(1.2f);
+  p.estimate(1.2f);
   EXPECT_EQ(reason_of(p), reason::kOutOfRange);
-  p.progress(-0.01f);
+  p.estimate(-0.01f);
   EXPECT_EQ(reason_of(p), reason::kOutOfRange);
-  p.progress(kNaN);
+  p.estimate(kNaN);
   EXPECT_EQ(reason_of(p), reason::kNonFinite);
-  p.progress(1.0f);
+  p.estimate(1.0f);
   p.estimator("");
   EXPECT_EQ(reason_of(p), reason::kMissingField);
 }
