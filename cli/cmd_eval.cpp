@@ -61,6 +61,7 @@ struct EvalOptions {
   int horizon_steps = 160;
   double episode_timeout_s = 300;
   int domain = -1;
+  double join_timeout_s = 120;  // for participants this run did not start (--policy/--estimator/--services external)
   std::string services = "local";  // external: the services run elsewhere (other hosts, containers)
   // --policy vla
   std::string weights = policy::default_model_path();
@@ -147,7 +148,7 @@ nlohmann::json report_header(const EvalOptions& o) {
   nlohmann::json j = {{"suite", o.suite},   {"policy", o.policy}, {"trials", o.trials},
                       {"seed", o.seed},     {"mode", o.mode},     {"horizon_steps", o.horizon_steps},
                       {"arms", o.arms}};
-  if (o.policy == "vla") {
+  if (o.policy != "expert") {
     j["weights"] = o.weights;
     j["temperature"] = o.temperature;
     j["greedy"] = o.greedy;
@@ -214,8 +215,8 @@ void run_eval(const EvalOptions& o) {
   for (const auto& arm : arms) {
     if (arm != "baseline" && !learns(arm))
       throw std::invalid_argument("--arms: unknown arm '" + arm + "' (known: baseline, ttvla, deploy)");
-    if (learns(arm) && o.policy != "vla")
-      throw std::invalid_argument("--arms " + arm + " needs --policy vla (the expert does not adapt)");
+    if (learns(arm) && o.policy == "expert")
+      throw std::invalid_argument("--arms " + arm + " needs --policy vla or external (the expert does not adapt)");
   }
   const bool external = o.services == "external";
   if (external && arms.size() != 1)
@@ -240,12 +241,14 @@ void run_eval(const EvalOptions& o) {
   Supervisor services(executable_dir(), o.restarts);
   auto log_of = [&](const std::string& name) { return o.out + "/logs/" + name + ".log"; };
   const std::string policy_service = o.policy == "expert" ? "ttvla-expert" : "ttvla-inference";
+  // --policy external: the user's own participant acts (docs/POLICY.md); none is started here.
+  const bool external_policy = o.policy == "external";
   if (!external) {
     services.start(Supervisor::Scope::run, "ttvla-sim", {"--catalog", o.files.catalog, "--tasks", o.files.tasks},
                    log_of("ttvla-sim"));
     if (o.policy == "expert") {
       services.start(Supervisor::Scope::run, policy_service, {"--catalog", o.files.catalog}, log_of(policy_service));
-    } else {
+    } else if (!external_policy) {
       std::vector<std::string> args = {"--weights", o.weights, "--temperature", exact(o.temperature)};
       if (o.greedy) args.push_back("--greedy");
       args.insert(args.end(), {"--update-interval", std::to_string(o.update_interval)});
@@ -257,33 +260,38 @@ void run_eval(const EvalOptions& o) {
 
   // How long services may take to join before the run gives up. Local ones need seconds, but
   // under DDS Security on a loaded 2-core machine (the test suite) their handshakes took over
-  // 30 s; the sim's own --join-timeout is 60 s.
-  constexpr int kLocalJoinS = 60, kExternalJoinS = 120;
+  // 30 s; the sim's own --join-timeout is 60 s. Participants started elsewhere: --join-timeout.
+  constexpr double kLocalJoinS = 60;
   // Waits until `joined` holds, restarting services that die; `what` names who did not join.
-  auto wait_until = [&](int wait_s, const std::function<bool()>& joined, const std::function<std::string()>& what) {
-    const auto deadline = Clock::now() + std::chrono::seconds(wait_s);
+  auto wait_until = [&](double wait_s, const std::function<bool()>& joined, const std::function<std::string()>& what) {
+    const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(wait_s));
     while (!joined()) {
       check_services();
       if (shutdown_requested()) throw std::runtime_error("interrupted while waiting for the services to join");
       if (Clock::now() > deadline)
         throw std::runtime_error(what() + " did not join domain " + std::to_string(domain) + " within " +
-                                 std::to_string(wait_s) + " s");
+                                 exact(wait_s) + " s");
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
     }
   };
   // The sim (a reader of commands, a writer of statuses); external: also the inference service,
-  // which reads commands too. Every local service has said it is ready (a restarted one anew:
+  // which reads commands too; --policy external: a writer of actions (a policy need not read
+  // commands). Every local service has said it is ready (a restarted one anew:
   // its old reader of commands may still count until its lease ends): the sim gives a policy a
   // bounded time to match once an episode starts, and a policy still loading would miss it.
   const size_t command_readers = external && o.policy == "vla" ? 2 : 1;
   auto wait_for_sim_and_policy = [&] {
     wait_until(
-        external ? kExternalJoinS : kLocalJoinS,
+        external || external_policy ? o.join_timeout_s : kLocalJoinS,
         [&] {
           return client.command_readers() >= command_readers && client.status_writers() >= 1 &&
-                 services.ready(Supervisor::Scope::run);
+                 (!external_policy || client.action_writers() >= 1) && services.ready(Supervisor::Scope::run);
         },
-        [&] { return "the sim" + std::string(command_readers > 1 ? " and the inference service" : ""); });
+        [&] {
+          if (external_policy && client.action_writers() == 0 && client.status_writers() >= 1)
+            return std::string("no policy (a publisher of ttvla/action, docs/POLICY.md)");
+          return "the sim" + std::string(command_readers > 1 ? " and the inference service" : "");
+        });
   };
   // A learning arm starts once the learner reads commands (sim + inference + learner), the
   // reward service publishes progress, and this run's reader of actions has matched (the
@@ -291,7 +299,7 @@ void run_eval(const EvalOptions& o) {
   // readiness is not visible from here; the warm-up episode absorbs a learner still matching.
   auto wait_for_arm_services = [&] {
     wait_until(
-        o.estimator == "external" || external ? kExternalJoinS : kLocalJoinS,
+        o.estimator == "external" || external || external_policy ? o.join_timeout_s : kLocalJoinS,
         [&] {
           return client.command_readers() >= 3 && client.progress_writers() >= 1 && client.action_writers() >= 1 &&
                  (external || services.ready(Supervisor::Scope::arm));
@@ -470,8 +478,13 @@ void run_eval_workers(const EvalOptions& o, const CLI::App& command) {
 
 void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   o.files.add_options(cmd);
-  cmd->add_option("--policy", o.policy, "policy participant: the scripted expert or the compact VLA")
-      ->check(CLI::IsMember({"expert", "vla"}))->capture_default_str();
+  cmd->add_option("--policy", o.policy,
+                  "policy participant: the scripted expert, the compact VLA, or external: start none and wait "
+                  "(--join-timeout) for your own (docs/POLICY.md)")
+      ->check(CLI::IsMember({"expert", "vla", "external"}))->capture_default_str();
+  cmd->add_option("--join-timeout", o.join_timeout_s,
+                  "seconds to wait for participants this run does not start (--policy, --estimator or --services external)")
+      ->check(CLI::PositiveNumber)->capture_default_str();
   cmd->add_option("--weights", o.weights, "--policy vla: base weights")->capture_default_str();
   cmd->add_option("--temperature", o.temperature, "--policy vla: sampling temperature")->capture_default_str();
   cmd->add_flag("--greedy", o.greedy, "--policy vla: argmax actions instead of sampling");

@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <thread>
 #include <nlohmann/json.hpp>
@@ -320,4 +321,53 @@ TEST(Eval, AWarmUpThatFallsShortOfTheWholeLoopRunsAgain) {
   EXPECT_TRUE(r["finished"].get<bool>()) << line;
   ASSERT_EQ(r["progress"].size(), 10u) << line;
   for (const auto& p : r["progress"]) EXPECT_EQ(p.get<float>(), 0.5f) << line;
+}
+
+// --policy external starts no policy: a participant started elsewhere (here ttvla-inference, run
+// by the test as a user would on another host) acts in both arms, and in the learning arm it
+// applies the learner's adapters (docs/POLICY.md).
+TEST(Eval, AnExternalPolicyActsInBothArms) {
+  using namespace ttvla;
+  ttvla::testing::isolate_dds("eval-external-policy");
+  const std::string out = ::testing::TempDir() + "ttvla-eval-external-policy-" + std::to_string(getpid());
+  std::filesystem::remove_all(out);
+  ttvla::testing::Service policy("ttvla-inference", {}, out + "-policy.log");
+  ASSERT_TRUE(policy.wait_for_log("ready on domain", std::chrono::seconds(30))) << policy.log();
+  const int rc = std::system((std::string(TTVLA_BINARY_DIR) + "/bin/ttvla eval --policy external --arms baseline,ttvla "
+                              "--estimator oracle --suite training --trials 1 --horizon 17 --out " + out + " > " + out +
+                              ".log 2>&1").c_str());
+  std::ifstream log_file(out + ".log");
+  const std::string log(std::istreambuf_iterator<char>(log_file), {});
+  ASSERT_EQ(rc, 0) << log;
+  std::ifstream records(out + "/episodes.jsonl");
+  std::map<std::string, nlohmann::json> by_arm;
+  for (std::string line; std::getline(records, line);) {
+    const nlohmann::json r = nlohmann::json::parse(line);
+    by_arm[r["arm"].get<std::string>()] = r;
+    EXPECT_TRUE(r["finished"].get<bool>()) << line;
+    EXPECT_EQ(r["policy"], "external") << line;
+  }
+  ASSERT_EQ(by_arm.size(), 2u) << log;
+  EXPECT_FALSE(by_arm["baseline"].contains("updates")) << by_arm["baseline"];
+  ASSERT_TRUE(by_arm["ttvla"].contains("updates")) << by_arm["ttvla"];
+  EXPECT_EQ(by_arm["ttvla"]["updates"].size(), 2u) << by_arm["ttvla"];
+  EXPECT_TRUE(policy.wait_for_log("a learner joined", std::chrono::seconds(5))) << policy.log();
+  std::filesystem::remove_all(out);
+}
+
+// With no policy on the graph, --policy external gives up after --join-timeout and says what
+// is missing.
+TEST(Eval, AnExternalPolicyThatNeverJoinsIsNamedAfterTheJoinTimeout) {
+  ttvla::testing::isolate_dds("eval-no-policy");
+  const std::string out = ::testing::TempDir() + "ttvla-eval-no-policy-" + std::to_string(getpid());
+  std::filesystem::remove_all(out);
+  const int rc = std::system((std::string(TTVLA_BINARY_DIR) + "/bin/ttvla eval --policy external --join-timeout 3 "
+                              "--suite training --trials 1 --out " + out + " > " + out + ".log 2>&1").c_str());
+  std::ifstream log_file(out + ".log");
+  const std::string log(std::istreambuf_iterator<char>(log_file), {});
+  EXPECT_NE(rc, 0) << log;
+  EXPECT_NE(log.find("no policy (a publisher of ttvla/action, docs/POLICY.md) did not join domain"), std::string::npos)
+      << log;
+  EXPECT_NE(log.find("within 3 s"), std::string::npos) << log;
+  std::filesystem::remove_all(out);
 }
