@@ -63,6 +63,8 @@ struct EvalOptions {
   int domain = -1;
   double join_timeout_s = 120;  // for participants this run did not start (--policy/--estimator/--services external)
   std::string services = "local";  // external: the services run elsewhere (other hosts, containers)
+  // --policy openpi: the bridge's server and mapping file
+  std::string server, mapping;
   // --policy vla
   std::string weights = policy::default_model_path();
   float temperature = 1.0f;
@@ -219,6 +221,8 @@ void run_eval(const EvalOptions& o) {
       throw std::invalid_argument("--arms " + arm + " needs --policy vla or external (the expert does not adapt)");
   }
   const bool external = o.services == "external";
+  const bool openpi = o.policy == "openpi";
+  if (openpi && o.server.empty()) throw std::invalid_argument("--policy openpi needs --server ws://HOST:PORT");
   if (external && arms.size() != 1)
     throw std::invalid_argument("--services external runs one arm (the services on the graph decide which): got --arms " + o.arms);
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
@@ -240,7 +244,10 @@ void run_eval(const EvalOptions& o) {
   // reward and the learner) join the domain from wherever they run.
   Supervisor services(executable_dir(), o.restarts);
   auto log_of = [&](const std::string& name) { return o.out + "/logs/" + name + ".log"; };
-  const std::string policy_service = o.policy == "expert" ? "ttvla-expert" : "ttvla-inference";
+  const std::string policy_service = o.policy == "expert" ? "ttvla-expert" : openpi ? "ttvla-policy-bridge" : "ttvla-inference";
+  // The learning arms' learner adapts the compact model: the shipped one here or (external) one
+  // run elsewhere. An openpi server adapts itself from the progress the bridge forwards.
+  const bool our_learner = !openpi;
   // --policy external: the user's own participant acts (docs/POLICY.md); none is started here.
   const bool external_policy = o.policy == "external";
   if (!external) {
@@ -248,6 +255,11 @@ void run_eval(const EvalOptions& o) {
                    log_of("ttvla-sim"));
     if (o.policy == "expert") {
       services.start(Supervisor::Scope::run, policy_service, {"--catalog", o.files.catalog}, log_of(policy_service));
+    } else if (openpi) {
+      std::vector<std::string> args = {"--server", o.server};
+      if (!o.mapping.empty()) args.insert(args.end(), {"--mapping", o.mapping});
+      if (std::any_of(arms.begin(), arms.end(), learns)) args.push_back("--forward-progress");
+      services.start(Supervisor::Scope::run, policy_service, args, log_of(policy_service));
     } else if (!external_policy) {
       std::vector<std::string> args = {"--weights", o.weights, "--temperature", exact(o.temperature)};
       if (o.greedy) args.push_back("--greedy");
@@ -280,6 +292,9 @@ void run_eval(const EvalOptions& o) {
   // its old reader of commands may still count until its lease ends): the sim gives a policy a
   // bounded time to match once an episode starts, and a policy still loading would miss it.
   const size_t command_readers = external && o.policy == "vla" ? 2 : 1;
+  // A learning arm's readers of commands: the sim, a policy of ours that reads them (inference,
+  // bridge), the learner.
+  const size_t arm_command_readers = 1 + (o.policy == "vla" || openpi ? 1 : 0) + (our_learner ? 1 : 0);
   auto wait_for_sim_and_policy = [&] {
     wait_until(
         external || external_policy ? o.join_timeout_s : kLocalJoinS,
@@ -301,11 +316,12 @@ void run_eval(const EvalOptions& o) {
     wait_until(
         o.estimator == "external" || external || external_policy ? o.join_timeout_s : kLocalJoinS,
         [&] {
-          return client.command_readers() >= 3 && client.progress_writers() >= 1 && client.action_writers() >= 1 &&
+          return client.command_readers() >= arm_command_readers && client.progress_writers() >= 1 &&
+                 client.action_writers() >= 1 &&
                  (external || services.ready(Supervisor::Scope::arm));
         },
         [&] {
-          return std::string("the learner and a progress publisher") +
+          return std::string(our_learner ? "the learner and a progress publisher" : "a progress publisher") +
                  (client.progress_writers() ? "" : " (no publisher of ttvla/progress)") +
                  (client.action_writers() ? "" : " (no publisher of ttvla/action)");
         });
@@ -321,7 +337,9 @@ void run_eval(const EvalOptions& o) {
       if (o.estimator != "external")  // external: the user's own publisher of ttvla/progress joins
         services.start(Supervisor::Scope::arm, "ttvla-reward", {"--estimator", o.estimator, "--weights", o.progress_weights},
                        log_of("ttvla-reward"));
-      update_log.emplace(o.out + "/logs/" + arm + "-updates.jsonl");
+      if (our_learner) update_log.emplace(o.out + "/logs/" + arm + "-updates.jsonl");
+    }
+    if (learns(arm) && !external && our_learner) {
       std::vector<std::string> args = {"--weights", o.weights, "--update-interval", std::to_string(o.update_interval),
                                        "--diagnostics", update_log->path(), "--mode", arm};
       if (arm == "deploy") {
@@ -363,7 +381,8 @@ void run_eval(const EvalOptions& o) {
         if (!learns(arm)) return;
         wait_for_arm_services();
         const auto warmup = client.run(warmup_spec, check_services);
-        const auto shortfall = orchestrator::warmup_shortfall(warmup.record, warmup_spec.horizon_steps, warmup.actions);
+        const auto shortfall =
+            orchestrator::warmup_shortfall(warmup.record, warmup_spec.horizon_steps, warmup.actions, our_learner);
         if (shortfall.why.empty()) {
           std::fprintf(stderr, "\nwarm-up episode %d of %d: the whole loop answered; the episodes start\n", attempt, kWarmups);
           return;
@@ -479,9 +498,12 @@ void run_eval_workers(const EvalOptions& o, const CLI::App& command) {
 void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   o.files.add_options(cmd);
   cmd->add_option("--policy", o.policy,
-                  "policy participant: the scripted expert, the compact VLA, or external: start none and wait "
+                  "policy participant: the scripted expert, the compact VLA, openpi: an openpi-protocol policy "
+                  "server through ttvla-policy-bridge (--server), or external: start none and wait "
                   "(--join-timeout) for your own (docs/POLICY.md)")
-      ->check(CLI::IsMember({"expert", "vla", "external"}))->capture_default_str();
+      ->check(CLI::IsMember({"expert", "vla", "openpi", "external"}))->capture_default_str();
+  cmd->add_option("--server", o.server, "--policy openpi: the policy server, ws://HOST:PORT");
+  cmd->add_option("--mapping", o.mapping, "--policy openpi: the bridge's mapping file (default: openpi's LIBERO example)");
   cmd->add_option("--join-timeout", o.join_timeout_s,
                   "seconds to wait for participants this run does not start (--policy, --estimator or --services external)")
       ->check(CLI::PositiveNumber)->capture_default_str();

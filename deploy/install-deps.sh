@@ -14,8 +14,12 @@ PACKAGES=(
   libeigen3-dev libode-dev libassimp-dev libosmesa6-dev libopencv-dev
   # plumbing
   libyaml-cpp-dev libspdlog-dev nlohmann-json3-dev libcli11-dev libzstd-dev zstd libisal-dev
+  # the openpi policy bridge: msgpack and a websocket client (header-only, on Boost.Asio)
+  libmsgpack-cxx-dev libwebsocketpp-dev libboost-dev
   # tests and benchmarks
   libgtest-dev libgmock-dev libbenchmark-dev python3 zlib1g-dev
+  # the stand-in openpi policy server of the bridge's tests (tests/policy_server)
+  python3-websockets python3-msgpack python3-numpy
   # deployment: the compose file is validated in the tests (docker itself is not needed); network
   # namespaces for the multi-host test; certificates for DDS Security
   docker-compose python3-yaml iproute2 openssl

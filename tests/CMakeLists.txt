@@ -17,6 +17,7 @@ function(ttvla_add_test_folder folder label)
 endfunction()
 
 ttvla_add_test_folder(unit/common unit ttvla_common)
+ttvla_add_test_folder(unit/openpi unit ttvla_openpi)
 # zlib's crc32 is the tests' independent reference for the writer's CRCs (ISA-L).
 find_package(ZLIB REQUIRED)
 ttvla_add_test_folder(unit/mcap unit ttvla_mcap ZLIB::ZLIB)

@@ -5,7 +5,8 @@
 
 namespace ttvla::orchestrator {
 
-WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, const ActionsSeen& actions) {
+WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, const ActionsSeen& actions,
+                                 bool adapter_expected) {
   if (!warmup.finished)
     return {"it did not finish (" + warmup.reason + ")",
             warmup.reason.find("a policy did not join") != std::string::npos ? WarmupSuspect::policy : WarmupSuspect::none};
@@ -16,7 +17,7 @@ WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, const
   // Actions reach this run over a pair of its own: none at all says that pair has not matched
   // yet, not that the learner's update went astray.
   if (actions.count == 0) return {"this run heard none of its actions yet", WarmupSuspect::none};
-  if (actions.newest_adapter < 1)
+  if (adapter_expected && actions.newest_adapter < 1)
     return {"no action carried an adapter (the learner's update did not reach the inference service)",
             WarmupSuspect::learner};
   return {};

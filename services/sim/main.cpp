@@ -133,9 +133,10 @@ class SimService {
     return true;
   }
 
-  // Lockstep: the action answering (episode, step) into *out, or why none came (the timeout, a STOP).
-  enum class ActionWait { received, timed_out, stopped };
-  ActionWait wait_for_action(uint64_t episode_id, uint32_t step, sim::Action* out) {
+  // Lockstep: the action answering (episode, step) into *out, or why none came (the timeout, a
+  // STOP, the policy's own failure, whose text goes to *failure).
+  enum class ActionWait { received, timed_out, stopped, policy_failed };
+  ActionWait wait_for_action(uint64_t episode_id, uint32_t step, sim::Action* out, std::string* failure) {
     const auto deadline = Clock::now() + std::chrono::duration_cast<Clock::duration>(
                                              std::chrono::duration<double>(options_.action_timeout_s));
     msg::Action a;
@@ -148,19 +149,28 @@ class SimService {
         ++stale_actions_;  // an answer to another episode or step (late, duplicate, foreign)
         continue;
       }
+      if (a.failure().size() > 0) {
+        *failure = a.failure().to_string();
+        return ActionWait::policy_failed;
+      }
       for (int d = 0; d < sim::kActionDims; ++d) out->values[d] = a.control()[d];
       return ActionWait::received;
     }
     return ActionWait::timed_out;
   }
 
-  // Realtime: the newest action of this episode that arrived so far, if any.
-  bool newest_action(uint64_t episode_id, uint32_t step, sim::Action* out) {
+  // Realtime: the newest action of this episode that arrived so far, if any; a policy's failure
+  // goes to *failure.
+  bool newest_action(uint64_t episode_id, uint32_t step, sim::Action* out, std::string* failure) {
     msg::Action a;
     bool got = false;
     while (actions_.try_take(a)) {
       if (a.episode_id() != episode_id || a.step() > step) {
         ++stale_actions_;
+        continue;
+      }
+      if (a.failure().size() > 0) {
+        *failure = a.failure().to_string();
         continue;
       }
       for (int d = 0; d < sim::kActionDims; ++d) out->values[d] = a.control()[d];
@@ -211,12 +221,14 @@ class SimService {
         publish_status(c, msg::FAILED, t, false, "stopped at step " + std::to_string(t));
         return;
       }
+      std::string failure;
       if (lockstep) {
-        const ActionWait wait = wait_for_action(id, t, &action);
+        const ActionWait wait = wait_for_action(id, t, &action, &failure);
         if (wait != ActionWait::received) {
-          const std::string why = wait == ActionWait::stopped ? "stopped at step " + std::to_string(t)
-                                           : "no action for step " + std::to_string(t) + " within " +
-                                                 std::to_string(options_.action_timeout_s) + " s (lockstep)";
+          const std::string why = wait == ActionWait::stopped       ? "stopped at step " + std::to_string(t)
+                                  : wait == ActionWait::policy_failed ? policy_failure(failure)
+                                                                      : "no action for step " + std::to_string(t) + " within " +
+                                                                            std::to_string(options_.action_timeout_s) + " s (lockstep)";
           spdlog::warn("episode {}: {}", id, why);
           publish_status(c, msg::FAILED, t, false, why);
           return;
@@ -225,7 +237,13 @@ class SimService {
         std::this_thread::sleep_until(start + std::chrono::duration_cast<Clock::duration>(
                                                   std::chrono::duration<double>(sim::kControlDtS * (t + 1))));
         sim::Action newest = action;
-        if (newest_action(id, t, &newest)) {
+        const bool got = newest_action(id, t, &newest, &failure);
+        if (!failure.empty()) {
+          spdlog::warn("episode {} step {}: {}", id, t, policy_failure(failure));
+          publish_status(c, msg::FAILED, t, false, policy_failure(failure));
+          return;
+        }
+        if (got) {
           action = newest;
         } else {
           for (int d = 0; d < 6; ++d) action.values[d] = 0.0;  // hold the target, keep the gripper
@@ -244,6 +262,9 @@ class SimService {
                  check.success ? "success" : check.reason);
     publish_status(c, msg::FINISHED, horizon, check.success, check.success ? "success" : check.reason);
   }
+
+  // The status reason of an episode its policy gave up on (within EpisodeStatus.reason's 256).
+  static std::string policy_failure(const std::string& failure) { return ("policy: " + failure).substr(0, 256); }
 
   Options options_;
   sim::Env env_;

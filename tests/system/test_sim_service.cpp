@@ -192,6 +192,38 @@ TEST_F(SimServiceTest, InvalidActionsAreRejectedAndTheEpisodeGoesOn) {
   EXPECT_EQ(status.step(), horizon);
 }
 
+// A policy that cannot act (its model server died) says why in an Action's `failure`: the sim
+// ends the episode at once with that reason instead of waiting out its action timeout.
+TEST_F(SimServiceTest, APolicyFailureEndsTheEpisodeWithItsReason) {
+  Service sim("ttvla-sim", {"--action-timeout", "60"});
+  ttvla::dds::Participant participant({.name = "test-policy"});
+  ttvla::dds::Writer<msg::EpisodeCommand> commands(participant);
+  ttvla::dds::Reader<msg::EpisodeStatus> statuses(participant);
+  ttvla::dds::Reader<msg::SimState> states(participant);
+  ttvla::dds::Writer<msg::Action> actions(participant);
+  ASSERT_TRUE(commands.wait_for_matched(1, 30s));
+  ASSERT_TRUE(actions.wait_for_matched(1, 30s));
+  ASSERT_TRUE(commands.write(start_command(32, "training", 2, 4)));
+  msg::SimState s;
+  for (uint32_t t = 0; t < 2; ++t) {
+    do {
+      ASSERT_TRUE(states.take(s, 20s)) << "no sim state for step " << t;
+    } while (s.step() != t);
+    auto a = ttvla::dds::make_sample<msg::Action>();
+    a.episode_id(32);
+    a.step(t);
+    if (t == 1) a.failure("model server ws://127.0.0.1:1: connection refused");
+    ASSERT_TRUE(actions.write(a));
+  }
+  const auto start = std::chrono::steady_clock::now();
+  msg::EpisodeStatus status;
+  ASSERT_TRUE(final_status(statuses, 32, &status, 30s));
+  EXPECT_LT(std::chrono::steady_clock::now() - start, 20s) << "ended at once, not after the 60 s action timeout";
+  EXPECT_EQ(status.state(), msg::FAILED);
+  EXPECT_EQ(status.step(), 1u);
+  EXPECT_EQ(status.reason().to_string(), "policy: model server ws://127.0.0.1:1: connection refused");
+}
+
 TEST_F(SimServiceTest, RealtimeModeStepsAtTheControlRateAndFinishes) {
   Service sim("ttvla-sim", {"--observers", "1"});
   Service expert("ttvla-expert");

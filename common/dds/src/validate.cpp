@@ -188,7 +188,7 @@ std::optional<Rejection> validate(const msg::Action& s) {
   if (auto r = check_finite("logp", s.logp())) return r;
   // A log-probability of a discrete choice is <= 0 (a little slack for float rounding).
   if (s.logp() > 1e-4f) return reject(reason::kOutOfRange, "logp = " + std::to_string(s.logp()) + ", expected <= 0");
-  return std::nullopt;
+  return check_fixed("failure", s.failure(), false);
 }
 
 std::optional<Rejection> validate(const msg::Progress& s) {

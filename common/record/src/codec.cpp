@@ -131,7 +131,8 @@ nlohmann::json json_of(const msg::Observation& m) {
 nlohmann::json json_of(const msg::Action& m) {
   return {{"schema_version", m.schema_version()}, {"episode_id", m.episode_id()}, {"step", m.step()},
           {"tokens", std::vector<int>(m.tokens().begin(), m.tokens().end())}, {"control", floats(m.control())},
-          {"logp", m.logp()}, {"adapter_version", m.adapter_version()}, {"latency_us", m.latency_us()}};
+          {"logp", m.logp()}, {"adapter_version", m.adapter_version()}, {"latency_us", m.latency_us()},
+          {"failure", m.failure()}};
 }
 nlohmann::json json_of(const msg::Progress& m) {
   return {{"schema_version", m.schema_version()}, {"episode_id", m.episode_id()}, {"step", m.step()},

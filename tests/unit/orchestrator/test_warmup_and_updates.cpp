@@ -39,6 +39,8 @@ TEST(WarmupShortfall, NamesTheSuspectOfEachIncompleteLoop) {
   const ActionsSeen base_only{.count = 9, .newest_adapter = 0, .last_step = 8};
   EXPECT_EQ(warmup_shortfall(warmup(true, "horizon", 10, 9), 9, base_only).suspect, WarmupSuspect::learner);
   EXPECT_TRUE(warmup_shortfall(warmup(true, "horizon", 10, 9), 9, adapted).why.empty());
+  // A policy that adapts itself (no learner of this run): every observation scored is enough.
+  EXPECT_TRUE(warmup_shortfall(warmup(true, "horizon", 10, 9), 9, base_only, false).why.empty());
 }
 
 TEST(UpdateLog, HandsEachEpisodeItsOwnLinesAndWaitsForAPartialOne) {

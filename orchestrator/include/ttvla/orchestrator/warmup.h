@@ -26,7 +26,10 @@ struct WarmupShortfall {
   WarmupSuspect suspect = WarmupSuspect::none;
 };
 
-// The verdict on a warm-up episode of `horizon` steps.
-WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, const ActionsSeen& actions);
+// The verdict on a warm-up episode of `horizon` steps. `adapter_expected`: this run's learner
+// adapts the policy, so an action must carry its adapter (a policy that adapts itself, behind
+// `ttvla-policy-bridge`, keeps its own schedule).
+WarmupShortfall warmup_shortfall(const EpisodeRecord& warmup, int horizon, const ActionsSeen& actions,
+                                 bool adapter_expected = true);
 
 }  // namespace ttvla::orchestrator
