@@ -179,16 +179,16 @@ void run_bench_sim(const BenchOptions& o) {
 
 void add_bench_command(CLI::App& app) {
   auto opts = std::make_shared<BenchOptions>();
-  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim, policy, loop, record)");
+  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim, policy, loop, record, bridge)");
   opts->files.add_options(cmd);
-  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim", "policy", "loop", "record"}));
+  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim", "policy", "loop", "record", "bridge"}));
   cmd->add_option("--json", opts->json_path, "also write the figures to this JSON file");
   cmd->add_option("--episodes", opts->episodes, "expert episodes per measurement")->capture_default_str();
   cmd->add_option("--weights", opts->weights, "loop, record: the policy's weights")->capture_default_str();
   cmd->add_option("--progress-weights", opts->progress_weights, "loop: the learned progress estimator's weights")
       ->capture_default_str();
   cmd->add_flag("--secure", opts->secure, "loop: also run the distributed loop with DDS Security");
-  cmd->add_option("--iterations", opts->iterations, "policy: timed iterations per figure")->capture_default_str();
+  cmd->add_option("--iterations", opts->iterations, "policy, bridge: timed iterations per figure")->capture_default_str();
   cmd->add_option("--rounds", opts->rounds, "record: rounds of the loop without and with the recorder")
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
@@ -199,6 +199,8 @@ void add_bench_command(CLI::App& app) {
       run_bench_loop(opts->files, opts->json_path, opts->episodes, opts->weights, opts->progress_weights, opts->secure);
     else if (opts->what == "record")
       run_bench_record(opts->files, opts->json_path, opts->episodes, opts->rounds, opts->weights);
+    else if (opts->what == "bridge")
+      run_bench_bridge(opts->files, opts->json_path, opts->iterations);
     else
       run_bench_sim(*opts);
   });

@@ -41,6 +41,7 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
                     const std::string& progress_weights, bool secure);
 void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, int rounds,
                       const std::string& weights);
+void run_bench_bridge(const CellFiles& files, const std::string& json_path, int iterations);
 
 using stats::percentile;  // the project's one rule (common/stats.h)
 

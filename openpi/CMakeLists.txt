@@ -9,7 +9,7 @@ if(NOT TTVLA_MSGPACK_INCLUDE OR NOT TTVLA_WEBSOCKETPP_INCLUDE)
   message(FATAL_ERROR "msgpack-cxx or websocketpp not found: install libmsgpack-cxx-dev and libwebsocketpp-dev "
                       "(deploy/install-deps.sh)")
 endif()
-add_library(ttvla_openpi src/codec.cpp src/mapping.cpp src/client.cpp)
+add_library(ttvla_openpi src/codec.cpp src/mapping.cpp src/client.cpp src/canned_server.cpp)
 target_include_directories(ttvla_openpi PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
                            PRIVATE ${TTVLA_MSGPACK_INCLUDE} ${TTVLA_WEBSOCKETPP_INCLUDE})
 target_link_libraries(ttvla_openpi PRIVATE yaml-cpp opencv_imgproc Boost::headers Threads::Threads)

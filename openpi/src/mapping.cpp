@@ -122,7 +122,18 @@ void resize_with_pad(const uint8_t* rgb, int width, int height, int out_width, i
   const cv::Mat src(height, width, CV_8UC3, const_cast<uint8_t*>(rgb));
   cv::Mat dst(out_height, out_width, CV_8UC3, out.data());
   cv::Mat roi = dst(cv::Rect(pad_x, pad_y, std::min(resized_w, out_width - pad_x), std::min(resized_h, out_height - pad_y)));
-  cv::resize(src, roi, roi.size(), 0, 0, ratio > 1.0 ? cv::INTER_AREA : cv::INTER_LINEAR);
+  // Shrinking: first by the whole factor k = floor(ratio) by averaging k x k blocks (OpenCV's
+  // fast path for integer factors; INTER_AREA at 640 -> 224 directly costs 6x more), then
+  // bilinear for the rest (a factor below 2): close to PIL's antialiased bilinear, which
+  // openpi uses, at a sixth of the cost.
+  const int k = static_cast<int>(ratio);
+  if (k >= 2) {
+    thread_local cv::Mat reduced;
+    cv::resize(src, reduced, cv::Size(width / k, height / k), 0, 0, cv::INTER_AREA);
+    cv::resize(reduced, roi, roi.size(), 0, 0, cv::INTER_LINEAR);
+  } else {
+    cv::resize(src, roi, roi.size(), 0, 0, cv::INTER_LINEAR);
+  }
 }
 
 std::vector<double> state_of(const Mapping& m, const float* p) {

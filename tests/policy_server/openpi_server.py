@@ -11,6 +11,8 @@
 # There is no model behind it: it replies with a fixed, deterministic LIBERO-style
 # action chunk. Fault modes (die-after, garbage, slow) let the tests exercise the
 # client's error handling.
+# It also stands in for a server-side learner: a request carrying the bridge's
+# ttvla/* progress fields gets "adapter_version" = reward values received // 8.
 #
 # It needs only the Debian 12 packages python3-websockets (10.4), python3-msgpack
 # (1.0.3) and python3-numpy (1.24).
@@ -113,10 +115,11 @@ def _check_image(obs, key):
         raise ValueError(f"{key!r} must have shape (224, 224, 3), got {img.shape}")
 
 
-def _check_number(obs, key):
+def _check_values(obs, key):
+    """The bridge's ttvla/* fields: float64 arrays (one value per forwarded step)."""
     value = obs[key]
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{key!r} must be a float, got {type(value).__name__}")
+    if not isinstance(value, np.ndarray) or value.ndim != 1 or value.dtype.kind != "f":
+        raise TypeError(f"{key!r} must be a 1-D float array, got {type(value).__name__}")
 
 
 def validate_observation(obs):
@@ -139,7 +142,7 @@ def validate_observation(obs):
         raise TypeError(f"'prompt' must be a str, got {type(obs['prompt']).__name__}")
     for key in ("ttvla/progress", "ttvla/reward"):
         if key in obs:
-            _check_number(obs, key)
+            _check_values(obs, key)
 
 
 class TestPolicyServer:
@@ -152,7 +155,7 @@ class TestPolicyServer:
         self.slow_s = slow_s
         self.metadata = {"server": SERVER_NAME, "action_horizon": action_horizon}
         self.good_answers = 0  # valid action replies sent
-        self.rewards_seen = 0  # requests that carried "ttvla/reward"
+        self.rewards_seen = 0  # reward values received in "ttvla/reward"
         self.garbage_sent = False
 
     def infer(self, obs):
@@ -160,7 +163,7 @@ class TestPolicyServer:
         start = time.monotonic()
         reply = {"actions": make_actions(self.action_horizon)}
         if "ttvla/reward" in obs:
-            self.rewards_seen += 1
+            self.rewards_seen += len(obs["ttvla/reward"])
         reply["policy_timing"] = {"infer_ms": (time.monotonic() - start) * 1000}
         if "ttvla/progress" in obs or "ttvla/reward" in obs:
             reply["adapter_version"] = int(self.rewards_seen // REWARDS_PER_ADAPTER_UPDATE)
@@ -344,9 +347,9 @@ async def _self_test():
             assert isinstance(reply["policy_timing"]["infer_ms"], float), reply
             assert isinstance(reply["server_timing"]["infer_ms"], float), reply
 
-            # Reward stand-in: adapter_version = rewards so far // 8.
+            # Reward stand-in: adapter_version = rewards so far // 8 (one reward per request here).
             for i in range(1, 10):
-                await ws.send(packb(_observation(**{"ttvla/progress": 0.1 * i, "ttvla/reward": np.float32(1.0)})))
+                await ws.send(packb(_observation(**{"ttvla/progress": np.array([0.1 * i]), "ttvla/reward": np.array([0.1])})))
                 reply = unpackb(await asyncio.wait_for(ws.recv(), 5))
                 assert reply["adapter_version"] == i // 8, (i, reply.get("adapter_version"))
                 assert "prev_total_ms" in reply["server_timing"], reply

@@ -8,8 +8,10 @@
 #include <filesystem>
 #include <fstream>
 #include <regex>
+#include <thread>
 #include <nlohmann/json.hpp>
 
+#include "ttvla/dds/endpoint.h"
 #include "../support/service.h"
 
 using namespace std::chrono_literals;
@@ -45,9 +47,9 @@ class PolicyBridge : public ::testing::Test {
     return "ws://127.0.0.1:" + m[1].str();
   }
 
-  // Runs `ttvla eval ARGS --out DIR/eval` (two 12-step episodes); its exit code.
-  int eval(const std::string& args) {
-    return std::system((std::string(TTVLA_BINARY_DIR) + "/bin/ttvla eval --suite training --trials 2 --horizon 12 " + args +
+  // Runs `ttvla eval --suite training EPISODES ARGS --out DIR/eval`; its exit code.
+  int eval(const std::string& args, const std::string& episodes = "--trials 2 --horizon 12") {
+    return std::system((std::string(TTVLA_BINARY_DIR) + "/bin/ttvla eval --suite training " + episodes + " " + args +
                         " --out " + out() + " > " + (dir_ / "eval.log").string() + " 2>&1")
                            .c_str());
   }
@@ -118,4 +120,31 @@ TEST_F(PolicyBridge, ASlowServerEndsTheEpisodeAfterTheCallTimeout) {
   EXPECT_FALSE(r[0]["finished"].get<bool>()) << r[0];
   EXPECT_NE(r[0]["reason"].get<std::string>().find("no reply within 500 ms"), std::string::npos) << r[0];
   EXPECT_EQ(bridge.wait_exit(0ms), -1) << "the bridge still runs";
+}
+
+// In a learning arm the bridge forwards the progress and rewards (the ttvla/* request fields) and
+// puts the server's reported adapter version into each Action: a server-side learner adapts.
+TEST_F(PolicyBridge, ForwardedRewardsLetAServerSideLearnerReportItsAdapterVersion) {
+  const std::string uri = start_server({});
+  ttvla::dds::Participant participant({.name = "test-actions"});
+  ttvla::dds::Reader<ttvla::msg::Action> actions(participant);
+  std::atomic<bool> stop{false};
+  std::atomic<uint32_t> newest_version{0};
+  std::thread listener([&] {
+    ttvla::msg::Action a;
+    while (!stop)
+      if (actions.take(a, 100ms)) newest_version = std::max(newest_version.load(), a.adapter_version());
+  });
+  const int rc = eval("--policy openpi --server " + uri + " --arms ttvla --estimator oracle", "--trials 1 --horizon 30");
+  stop = true;
+  listener.join();
+  ASSERT_EQ(rc, 0) << logs();
+  const auto r = records();
+  ASSERT_EQ(r.size(), 1u) << logs();
+  EXPECT_TRUE(r[0]["finished"].get<bool>()) << r[0];
+  EXPECT_EQ(r[0]["progress"].size(), 31u) << "the reward service scored every observation: " << r[0];
+  EXPECT_FALSE(r[0].contains("updates")) << "no ttvla-learner in this arm: " << r[0];
+  // About one reward per step reaches the server; it reports one update per 8.
+  EXPECT_GE(newest_version.load(), 2u) << logs();
+  EXPECT_NE(logs().find("forwarding progress"), std::string::npos) << logs();
 }

@@ -46,7 +46,8 @@ struct Mapping {
 
 // openpi's image_tools.resize_with_pad: scales an RGB8 frame (row-major, top row first) to fit
 // height x width keeping its aspect ratio, centred on black. Shrinking averages the source
-// pixels (area), as PIL's bilinear filter does when it reduces.
+// pixels, as PIL's bilinear filter does when it reduces (the sizes and padding are openpi's
+// exactly; pixel values agree to the filters' difference).
 void resize_with_pad(const uint8_t* rgb, int width, int height, int out_width, int out_height,
                      std::vector<uint8_t>& out);
 
