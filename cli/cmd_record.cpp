@@ -74,6 +74,7 @@ struct RecordOptions {
   std::string out;
   std::string topics;
   bool no_images = false;
+  bool no_transforms = false;
   double duration_s = 0;
   int zstd_level = 1;
   std::string priority = "low";
@@ -91,6 +92,7 @@ void run_record(const RecordOptions& o) {
   record::RecorderOptions options;
   options.topics = split_list(o.topics);
   options.images = !o.no_images;
+  options.transforms = !o.no_transforms;
   options.mcap.zstd_level = o.zstd_level;
   options.idle_while_ahead = o.priority == "low";
   // Recording yields to the control loop: the participant and the recorder are made on a thread
@@ -297,6 +299,8 @@ void add_record_commands(CLI::App& app) {
   record->add_option("--out", record_options.out, "MCAP file to write")->required();
   record->add_option("--topics", record_options.topics, "comma-separated topics (default: all), e.g. observation,action");
   record->add_flag("--no-images", record_options.no_images, "leave out the foxglove::RawImage camera channel");
+  record->add_flag("--no-transforms", record_options.no_transforms,
+                   "leave out the foxglove::FrameTransforms channel of the cell's poses");
   record->add_option("--duration", record_options.duration_s, "stop after this many seconds (no COMMAND)");
   record->add_option("--zstd-level", record_options.zstd_level,
                      "chunk compression level (negative: zstd's fast levels, larger files for little CPU saved on camera frames; 0: zstd's default, 3)")->capture_default_str()->check(CLI::Range(-22, 19));

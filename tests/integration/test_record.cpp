@@ -6,10 +6,12 @@
 
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <set>
 
 #include <fastcdr/Cdr.h>
 #include <fastcdr/FastBuffer.h>
@@ -316,6 +318,35 @@ TEST_F(Record, RecordingACommandCopiesTheGoldenAndTheTypeScriptReaderAgrees) {
   EXPECT_EQ(image["count"].get<uint64_t>(), golden_counts.at("ttvla/observation"));
   EXPECT_EQ(image["first"]["encoding"], "rgb8");
   EXPECT_EQ(image["first"]["step"], 640 * 3);
+  // ... and the cell's poses as FrameTransforms for Foxglove's 3D panel, one message per sim state.
+  const auto& transforms = copy_report["channels"][record::kTransformsTopic];
+  EXPECT_EQ(transforms["schema"], record::kTransformsSchemaName);
+  EXPECT_EQ(transforms["count"].get<uint64_t>(), golden_counts.at("ttvla/sim_state"));
+  std::set<std::string> children;
+  for (const auto& t : transforms["first"]["transforms"]) {
+    EXPECT_EQ(t["parent_frame_id"], "world") << t;
+    children.insert(t["child_frame_id"].get<std::string>());
+  }
+  EXPECT_TRUE(children.count("ee") && children.count("ee_target")) << transforms["first"];
+  EXPECT_TRUE(std::any_of(children.begin(), children.end(), [](const std::string& c) { return c.rfind("object/", 0) == 0; }))
+      << transforms["first"];
+  // Every topic the shipped Foxglove layout names is in the recording.
+  std::ifstream layout_file(std::string(TTVLA_SOURCE_DIR) + "/deploy/foxglove/ttvla.json");
+  const nlohmann::json layout = nlohmann::json::parse(layout_file);
+  std::set<std::string> named;
+  for (const auto& [panel, config] : layout["configById"].items()) {
+    if (config.contains("imageMode")) named.insert(config["imageMode"]["imageTopic"].get<std::string>());
+    if (config.contains("topicPath")) named.insert(config["topicPath"].get<std::string>());
+    if (config.contains("topics"))
+      for (const auto& [topic, settings] : config["topics"].items()) named.insert(topic);
+    if (config.contains("paths"))  // message paths: the topic, then .field
+      for (const auto& p : config["paths"]) {
+        const std::string path = p["value"].get<std::string>();
+        named.insert(path.substr(0, path.find('.')));
+      }
+  }
+  EXPECT_GE(named.size(), 6u);
+  for (const auto& topic : named) EXPECT_TRUE(copy_report["channels"].contains(topic)) << "the layout names " << topic;
 }
 
 TEST(McapCli, TruncatedRecordingIsRefusedClearlyAndRecoverKeepsItsCompleteChunks) {

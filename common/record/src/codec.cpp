@@ -53,6 +53,50 @@ struct RawImage {
   return text;
 }
 
+const std::string& foxglove_frame_transforms_idl() {
+  // Foxglove's schemas (foxglove-sdk, schemas/omgidl) FrameTransforms, FrameTransform, Vector3,
+  // Quaternion and Time in one self-contained text.
+  static const std::string text = R"idl(module foxglove {
+struct Time {
+  uint32 sec;
+  uint32 nsec;
+};
+// A vector in 3D space that represents a direction only
+struct Vector3 {
+  double x;
+  double y;
+  double z;
+};
+// A quaternion representing a rotation in 3D space
+struct Quaternion {
+  double x;
+  double y;
+  double z;
+  @default(1) double w;
+};
+// A transform between two reference frames in 3D space
+struct FrameTransform {
+  // Timestamp of transform
+  Time timestamp;
+  // Name of the parent frame
+  string parent_frame_id;
+  // Name of the child frame
+  string child_frame_id;
+  // Translation component of the transform
+  Vector3 translation;
+  // Rotation component of the transform
+  Quaternion rotation;
+};
+// An array of FrameTransform messages
+struct FrameTransforms {
+  // Array of transforms
+  sequence<FrameTransform> transforms;
+};
+};
+)idl";
+  return text;
+}
+
 template <typename T>
 bool decode(const uint8_t* bytes, size_t size, T& out, std::string* error) {
   auto fail = [&](const std::string& why) {
@@ -220,6 +264,33 @@ bool raw_image_header(const uint8_t* observation_cdr, size_t size, uint64_t stam
   cdr << static_cast<uint32_t>(stamp_ns / 1000000000ULL) << static_cast<uint32_t>(stamp_ns % 1000000000ULL);
   cdr << std::string("camera") << width << height << std::string("rgb8") << width * 3 << count;
   header.resize(cdr.getSerializedDataLength());
+  return true;
+}
+
+bool frame_transforms_from_sim_state(const uint8_t* sim_state_cdr, size_t size, uint64_t stamp_ns,
+                                     std::vector<uint8_t>& out) {
+  thread_local msg::SimState s;
+  if (!decode(sim_state_cdr, size, s, nullptr)) return false;
+  struct Child {
+    std::string id;
+    const msg::Pose3d* pose;
+  };
+  std::vector<Child> children = {{"ee", &s.ee_pose()}, {"ee_target", &s.ee_target_pose()}};
+  for (const auto& b : s.objects()) children.push_back({"object/" + b.id().to_string(), &b.pose()});
+  for (const auto& b : s.receptacles()) children.push_back({"receptacle/" + b.id().to_string(), &b.pose()});
+  out.resize(64 + children.size() * 160);  // each transform: ~72 bytes of numbers and its two names
+  eprosima::fastcdr::FastBuffer buffer(reinterpret_cast<char*>(out.data()), out.size());
+  eprosima::fastcdr::Cdr cdr(buffer, eprosima::fastcdr::Cdr::LITTLE_ENDIANNESS, eprosima::fastcdr::Cdr::DDS_CDR);
+  cdr.serialize_encapsulation();
+  cdr << static_cast<uint32_t>(children.size());
+  const auto sec = static_cast<uint32_t>(stamp_ns / 1000000000ULL), nsec = static_cast<uint32_t>(stamp_ns % 1000000000ULL);
+  for (const Child& c : children) {
+    const msg::Vec3& p = c.pose->position();
+    const msg::Quat& q = c.pose->orientation();
+    cdr << sec << nsec << std::string("world") << c.id;
+    cdr << p.x() << p.y() << p.z() << q.x() << q.y() << q.z() << q.w();
+  }
+  out.resize(cdr.getSerializedDataLength());
   return true;
 }
 

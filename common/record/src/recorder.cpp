@@ -65,6 +65,8 @@ struct Recorder::Impl {
   std::vector<dds::TopicSpec> specs;
   std::vector<uint16_t> channel_ids;  // per spec
   uint16_t image_channel = 0;
+  uint16_t transforms_channel = 0;
+  std::vector<uint8_t> transforms_scratch;  // the writer thread's FrameTransforms message
   mcap::Writer writer;
 
   mutable std::mutex mutex;
@@ -190,6 +192,10 @@ struct Recorder::Impl {
                             item.bytes.data(), item.bytes.size(), image_header))
         ++images_written;
     }
+    if (transforms_channel != 0 && specs[item.topic_index].topic == dds::topic::kSimState &&
+        frame_transforms_from_sim_state(item.bytes.data(), item.bytes.size(), item.publish_time_ns, transforms_scratch))
+      writer.write(transforms_channel, item.sequence, item.log_time_ns, item.publish_time_ns, transforms_scratch.data(),
+                   transforms_scratch.size());
   }
 };
 
@@ -214,6 +220,10 @@ Recorder::Recorder(dds::Participant& participant, const std::string& path, Recor
       const uint16_t image_schema = s.writer.add_schema(kImageSchemaName, "omgidl", foxglove_raw_image_idl());
       s.image_channel = s.writer.add_channel(image_schema, kImageTopic, "cdr",
                                              {{"source_topic", spec.topic}, {"encoding", "rgb8"}});
+    }
+    if (s.options.transforms && spec.topic == dds::topic::kSimState) {
+      const uint16_t schema = s.writer.add_schema(kTransformsSchemaName, "omgidl", foxglove_frame_transforms_idl());
+      s.transforms_channel = s.writer.add_channel(schema, kTransformsTopic, "cdr", {{"source_topic", spec.topic}});
     }
   }
   s.thread = std::thread([this] { impl_->write_loop(); });

@@ -44,6 +44,11 @@ const std::string& contract_idl();
 const std::string& foxglove_raw_image_idl();
 inline constexpr const char* kImageTopic = "ttvla/observation/image";
 inline constexpr const char* kImageSchemaName = "foxglove::RawImage";
+// Foxglove's FrameTransforms in OMG IDL (Time, Vector3, Quaternion, FrameTransform included):
+// the schema of the cell's poses, which Foxglove's 3D panel reads.
+const std::string& foxglove_frame_transforms_idl();
+inline constexpr const char* kTransformsTopic = "ttvla/sim_state/transforms";
+inline constexpr const char* kTransformsSchemaName = "foxglove::FrameTransforms";
 
 // Decodes serialized CDR bytes (encapsulation header first) into a contract type; false with
 // `error` set when they do not hold one (short, bad lengths, a bound exceeded).
@@ -73,6 +78,13 @@ bool raw_image_header(const uint8_t* observation_cdr, size_t size, uint64_t stam
 bool write_camera_view(mcap::Writer& writer, uint16_t image_channel, uint32_t sequence, uint64_t log_time_ns,
                        uint64_t publish_time_ns, const uint8_t* observation_cdr, size_t size,
                        std::vector<uint8_t>& header_scratch);
+
+// A foxglove::FrameTransforms message for the SimState in `sim_state_cdr`, stamped `stamp_ns`:
+// parent "world" (z up, the table top at z = 0), children "ee" (measured), "ee_target"
+// (commanded), "object/<id>" and "receptacle/<id>". False (and `out` untouched) when the bytes
+// are no SimState.
+bool frame_transforms_from_sim_state(const uint8_t* sim_state_cdr, size_t size, uint64_t stamp_ns,
+                                     std::vector<uint8_t>& out);
 
 // The metadata above for a topic's endpoints in this participant.
 std::map<std::string, std::string> channel_metadata(const dds::Participant& participant, const dds::TopicSpec& spec);
@@ -108,6 +120,7 @@ std::vector<TopicDiff> diff_recordings(const std::string& a, const std::string& 
 struct RecorderOptions {
   std::vector<std::string> topics;  // empty: every contract topic
   bool images = true;               // also write camera frames as foxglove::RawImage
+  bool transforms = true;           // also write the cell's poses as foxglove::FrameTransforms
   mcap::WriterOptions mcap = {.chunk_size_bytes = size_t{8} << 20};  // a few steps of camera frames
   // Samples wait in memory for the writer thread; past this the recorder drops (and counts)
   // samples instead of slowing the DDS threads that deliver them.
