@@ -268,8 +268,10 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
   // separate two-point series.
   LinePlot plot;
   plot.title = "success rate per task (95% Wilson intervals)";
-  plot.x_label = "task (order of results.csv)";
+  plot.x_label = "task";
   plot.y_label = "success";
+  plot.x_categories = tasks;
+  plot.width = std::max(900, 100 + 70 * static_cast<int>(tasks.size()));
   const int colours[4][3] = {{40, 90, 200}, {220, 80, 30}, {40, 160, 60}, {120, 60, 160}};
   for (size_t k = 0; k < arms.size(); ++k) {
     PlotSeries s{arms[k], {}, {}, colours[k % 4][0], colours[k % 4][1], colours[k % 4][2], true, false};
@@ -314,6 +316,38 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
         break;
       }
   if (!curves.series.empty()) curves.save(dir + "/progress.png");
+
+  // learning.png, where an arm learns: success per block of kBlockEpisodes in seed order, pooled
+  // over the tasks (block b holds each task's episodes b * kBlockEpisodes ...), every arm.
+  const bool any_learns = std::any_of(arms.begin(), arms.end(), [](const std::string& a) { return a != "baseline"; });
+  if (any_learns) {
+    LinePlot learning;
+    learning.title = "success per block of " + std::to_string(kBlockEpisodes) + " episodes in seed order, all tasks";
+    learning.x_label = "first episode of the block (per task)";
+    learning.y_label = "success";
+    size_t most_blocks = 0;
+    for (size_t k = 0; k < arms.size(); ++k) {
+      std::map<int, std::pair<int, int>> block;  // block -> (successes, episodes)
+      for (const auto& task : tasks)
+        if (auto it = by.find({task, arms[k]}); it != by.end()) {
+          int index = 0;
+          for (const auto& [seed, ok] : it->second.by_seed) {
+            auto& [s, n] = block[index++ / kBlockEpisodes];
+            s += ok, ++n;
+          }
+        }
+      PlotSeries sr{arms[k], {}, {}, colours[k % 4][0], colours[k % 4][1], colours[k % 4][2], true, true};
+      for (const auto& [b, sn] : block) {
+        const double x = b * kBlockEpisodes + 0.6 * k;  // arms side by side, so their whiskers show
+        sr.x.push_back(x), sr.y.push_back(double(sn.first) / sn.second);
+        const auto [lo, hi] = stats::wilson_interval(sn.first, sn.second);
+        learning.series.push_back({"", {x, x}, {lo, hi}, colours[k % 4][0], colours[k % 4][1], colours[k % 4][2]});
+      }
+      most_blocks = std::max(most_blocks, block.size());
+      learning.series.push_back(sr);
+    }
+    if (most_blocks >= 2) learning.save(dir + "/learning.png");
+  }
 }
 
 }  // namespace ttvla::cli

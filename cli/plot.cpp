@@ -24,6 +24,22 @@ std::string tick_text(double v) {
 
 }  // namespace
 
+std::vector<double> round_ticks(double lo, double hi, int count) {
+  if (!(hi > lo)) hi = lo + 1;
+  const double raw = (hi - lo) / std::max(1, count);
+  const double magnitude = std::pow(10.0, std::floor(std::log10(raw)));
+  double step = magnitude;
+  for (const double m : {1.0, 2.0, 5.0, 10.0})
+    if (m * magnitude >= raw) {
+      step = m * magnitude;
+      break;
+    }
+  std::vector<double> ticks;
+  const double first = std::floor(lo / step + 1e-9) * step;
+  for (double v = first; v < hi + step * (1 - 1e-9); v += step) ticks.push_back(std::abs(v) < step * 1e-9 ? 0.0 : v);
+  return ticks;
+}
+
 void LinePlot::save(const std::string& path) const {
   const int left = 80, right = 20, top = 40, bottom = 60;
   cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
@@ -38,24 +54,39 @@ void LinePlot::save(const std::string& path) const {
   if (!std::isfinite(x0)) x0 = 0, x1 = 1, y0 = 0, y1 = 1;
   if (x1 - x0 < 1e-12) x1 = x0 + 1;
   if (y1 - y0 < 1e-12) y0 -= 0.5, y1 += 0.5;
-  const double pad = 0.05 * (y1 - y0);
-  y0 -= pad, y1 += pad;
+  // Round ticks, the axes widened to the first and last; categories: one tick per name.
+  const std::vector<double> yticks = round_ticks(y0, y1);
+  y0 = yticks.front(), y1 = yticks.back();
+  std::vector<double> xticks;
+  if (!x_categories.empty()) {
+    for (size_t i = 0; i < x_categories.size(); ++i) xticks.push_back(static_cast<double>(i));
+    x0 = std::min(x0, 0.0) - 0.5, x1 = std::max(x1, xticks.back()) + 0.5;
+  } else {
+    xticks = round_ticks(x0, x1);
+    x0 = xticks.front(), x1 = xticks.back();
+  }
   const int pw = width - left - right, ph = height - top - bottom;
   auto px = [&](double x) { return left + static_cast<int>(std::lround((x - x0) / (x1 - x0) * pw)); };
   auto py = [&](double y) { return top + ph - static_cast<int>(std::lround((ty(y) - y0) / (y1 - y0) * ph)); };
   const cv::Scalar axis(60, 60, 60), grid(225, 225, 225);
   const int font = cv::FONT_HERSHEY_SIMPLEX;
-  for (int k = 0; k <= 5; ++k) {
-    const double xv = x0 + (x1 - x0) * k / 5, yv = y0 + (y1 - y0) * k / 5;
-    const int gx = left + pw * k / 5, gy = top + ph - ph * k / 5;
+  for (size_t k = 0; k < xticks.size(); ++k) {
+    const int gx = px(xticks[k]);
     cv::line(img, {gx, top}, {gx, top + ph}, grid);
+    // Category names alternate between two rows so that neighbours do not overlap.
+    const std::string text = x_categories.empty() ? tick_text(xticks[k]) : x_categories[k];
+    const int w = cv::getTextSize(text, font, 0.4, 1, nullptr).width;
+    const int row = x_categories.empty() ? 0 : static_cast<int>(k % 2) * 14;
+    cv::putText(img, text, {gx - w / 2, top + ph + 18 + row}, font, 0.4, axis, 1, cv::LINE_AA);
+  }
+  for (const double yv : yticks) {
+    const int gy = top + ph - static_cast<int>(std::lround((yv - y0) / (y1 - y0) * ph));
     cv::line(img, {left, gy}, {left + pw, gy}, grid);
-    cv::putText(img, tick_text(xv), {gx - 18, top + ph + 20}, font, 0.4, axis, 1, cv::LINE_AA);
     cv::putText(img, tick_text(log_y ? std::pow(10.0, yv) : yv), {8, gy + 4}, font, 0.4, axis, 1, cv::LINE_AA);
   }
   cv::rectangle(img, {left, top}, {left + pw, top + ph}, axis);
   cv::putText(img, title, {left, 26}, font, 0.6, axis, 1, cv::LINE_AA);
-  cv::putText(img, x_label, {left + pw / 2 - 40, height - 15}, font, 0.5, axis, 1, cv::LINE_AA);
+  cv::putText(img, x_label, {left + pw / 2 - 40, height - 10}, font, 0.5, axis, 1, cv::LINE_AA);
   cv::putText(img, y_label, {8, top - 10}, font, 0.45, axis, 1, cv::LINE_AA);
   int legend_y = top + 18;
   for (const auto& s : series) {
