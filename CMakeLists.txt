@@ -85,6 +85,12 @@ add_subdirectory(services)
 add_subdirectory(orchestrator)
 add_subdirectory(cli)
 
+# Fuzz targets (tests/fuzz, scripts/fuzz.sh): clang with -fsanitize=fuzzer-no-link on everything.
+option(TTVLA_FUZZ "build the libFuzzer targets of tests/fuzz (clang)" OFF)
+if(TTVLA_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "TTVLA_FUZZ needs clang (scripts/fuzz.sh configures it)")
+endif()
+
 include(CTest)
 if(BUILD_TESTING)
   find_package(GTest REQUIRED)

@@ -38,6 +38,9 @@ if(TARGET ttvla_dds)
   ttvla_add_test_folder(integration integration ttvla_record ttvla_dds ttvla_sim ttvla_policy nlohmann_json::nlohmann_json)
   ttvla_add_test_folder(system system ttvla_bridge ttvla_dds ttvla_sim ttvla_policy nlohmann_json::nlohmann_json)
   add_subdirectory(interop)
+  if(TTVLA_FUZZ)
+    add_subdirectory(fuzz)
+  endif()
 endif()
 
 # The deployment files, checked without docker (docker does not run on the CI machines).

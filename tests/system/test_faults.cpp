@@ -42,6 +42,9 @@ class Faults : public ::testing::Test {
  protected:
   void SetUp() override {
     ttvla::testing::isolate_dds("faults");
+    // Fast DDS's own warnings in the services' logs (kept when a test fails): a stall after a
+    // kill then shows what the transports did (docs/RELIABILITY.md, "Open faults").
+    setenv("TTVLA_FASTDDS_WARNINGS", "1", 1);
     dir_ = std::filesystem::temp_directory_path() /
            ("ttvla_faults_" + std::to_string(getpid()) + "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
     std::filesystem::remove_all(dir_);

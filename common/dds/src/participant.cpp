@@ -3,6 +3,7 @@
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
+#include <fastdds/dds/log/Log.hpp>
 #include <fastdds/dds/publisher/qos/PublisherQos.hpp>
 #include <fastdds/dds/subscriber/qos/SubscriberQos.hpp>
 #include <spdlog/spdlog.h>
@@ -11,6 +12,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <iomanip>
+#include <regex>
 #include <set>
 #include <sstream>
 
@@ -39,6 +41,17 @@ void load_profiles(const std::string& file_arg) {
   static std::set<std::string> loaded;
   const std::string file = file_arg.empty() ? default_profiles_file() : file_arg;
   std::lock_guard<std::mutex> lock(mutex);
+  // TTVLA_FASTDDS_WARNINGS=1: Fast DDS's own warnings of the transports, discovery and histories
+  // (e.g. a shared-memory port of a dead peer recovered in a sender) go to stderr, i.e. the
+  // service's log. Fast DDS prints only errors otherwise; for chasing faults (docs/RELIABILITY.md).
+  static const bool warnings = [] {
+    if (env_or_empty("TTVLA_FASTDDS_WARNINGS").empty()) return false;
+    using eprosima::fastdds::dds::Log;
+    Log::SetVerbosity(Log::Kind::Warning);
+    Log::SetCategoryFilter(std::regex("(RTPS_TRANSPORT_SHM|RTPS_MSG_OUT|RTPS_HISTORY|RTPS_WRITER|RTPS_READER|RTPS_PDP)"));
+    return true;
+  }();
+  (void)warnings;
   if (loaded.count(file)) return;
   std::error_code ec;
   if (!std::filesystem::is_regular_file(file, ec))

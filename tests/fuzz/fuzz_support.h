@@ -1,0 +1,35 @@
+// Fuzz-target support: inputs that a loader reads from a path go through a file of this process
+// (rewritten per input), and a target states what exceptions are the loader's documented
+// refusals; anything else (a crash, a sanitizer report, another exception) is a finding.
+#pragma once
+
+#include <unistd.h>
+
+#include <cstdint>
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include "ttvla/common/rng.h"
+#include "../support/small_vla.h"
+
+namespace ttvla::fuzz {
+
+// A small CompactVla with rank-4 adapters on fc1, fc2 and head: what the LoRA inputs go into.
+inline policy::CompactVla small_adapted_vla() {
+  policy::CompactVla m = testing::small_vla(1);
+  policy::LoraTargets targets;
+  targets.config.rank = 4;
+  Rng rng(2);
+  m.attach_lora(targets, rng);
+  return m;
+}
+
+// Writes the input to this process's scratch file for `name` and returns its path.
+inline const std::string& as_file(const uint8_t* data, size_t size, const char* name) {
+  static const std::string path = "/tmp/ttvla-fuzz-" + std::to_string(getpid()) + "-" + name;
+  std::ofstream(path, std::ios::binary | std::ios::trunc).write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
+  return path;
+}
+
+}  // namespace ttvla::fuzz
