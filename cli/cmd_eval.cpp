@@ -603,12 +603,19 @@ void add_eval_command(CLI::App& app) {
 
 void add_up_command(CLI::App& app) {
   auto opts = std::make_shared<EvalOptions>();
+  // The mode that measurably adapts (docs/RESULTS.md, the unseen tasks): the deployment-time
+  // learner against the shipped policy, with the oracle's progress. 24 paired seeds per task
+  // leave the learner 16 episodes per task after its 8 warm-up episodes; two worker groups.
   opts->suite = "unseen";
-  opts->trials = 4;
+  opts->trials = 24;
   opts->policy = "vla";
-  opts->arms = "baseline,ttvla";
+  opts->arms = "baseline,deploy";
+  opts->estimator = "oracle";
+  opts->workers = 2;
   opts->out = "out/up";
-  CLI::App* cmd = app.add_subcommand("up", "the main job: the four services on this host, baseline and TT-VLA on the unseen suite");
+  CLI::App* cmd = app.add_subcommand(
+      "up", "the main job: the services on this host, the shipped policy against the deployment-time learner "
+            "(oracle progress) on the 15 unseen tasks, 24 paired seeds each");
   add_eval_options(cmd, *opts);
   cmd->add_option("--out", opts->out, "output folder")->capture_default_str();
   cmd->callback([opts, cmd] { run_eval_command(*opts, *cmd); });
