@@ -60,7 +60,7 @@ void run_bench_bridge(const CellFiles& files, const std::string& json_path, int 
     openpi::make_request(mapping,
                          {o.pixels().data(), static_cast<int>(o.width()), static_cast<int>(o.height()), o.proprio().data(),
                           o.instruction().to_string(), o.episode_id(), o.step()},
-                         nullptr, scratch, request);
+                         nullptr, nullptr, scratch, request);
     openpi::encode(request, request_bytes);
     const auto t1 = Clock::now();
     const auto& reply = client.call(request_bytes);

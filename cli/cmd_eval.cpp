@@ -150,10 +150,16 @@ nlohmann::json report_header(const EvalOptions& o) {
   nlohmann::json j = {{"suite", o.suite},   {"policy", o.policy}, {"trials", o.trials},
                       {"seed", o.seed},     {"mode", o.mode},     {"horizon_steps", o.horizon_steps},
                       {"arms", o.arms}};
-  if (o.policy != "expert") {
-    j["weights"] = o.weights;
+  if (o.policy == "openpi") {
+    j["server"] = o.server;
+    j["mapping"] = o.mapping.empty() ? "openpi LIBERO (the bridge's defaults)" : o.mapping;
+  }
+  if (o.policy == "vla" || o.policy == "external") j["weights"] = o.weights;  // the policy's and the learner's
+  if (o.policy == "vla") {
     j["temperature"] = o.temperature;
     j["greedy"] = o.greedy;
+  }
+  if (o.policy != "expert") {
     j["estimator"] = o.estimator;
     if (o.estimator == "learned") j["progress_weights"] = o.progress_weights;
     j["update_interval"] = o.update_interval;
@@ -218,11 +224,12 @@ void run_eval(const EvalOptions& o) {
     if (arm != "baseline" && !learns(arm))
       throw std::invalid_argument("--arms: unknown arm '" + arm + "' (known: baseline, ttvla, deploy)");
     if (learns(arm) && o.policy == "expert")
-      throw std::invalid_argument("--arms " + arm + " needs --policy vla or external (the expert does not adapt)");
+      throw std::invalid_argument("--arms " + arm + " needs --policy vla, openpi or external (the expert does not adapt)");
   }
   const bool external = o.services == "external";
   const bool openpi = o.policy == "openpi";
-  if (openpi && o.server.empty()) throw std::invalid_argument("--policy openpi needs --server ws://HOST:PORT");
+  if (openpi && o.server.empty() && o.services != "external")
+    throw std::invalid_argument("--policy openpi needs --server ws://HOST:PORT");
   if (external && arms.size() != 1)
     throw std::invalid_argument("--services external runs one arm (the services on the graph decide which): got --arms " + o.arms);
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
@@ -297,16 +304,15 @@ void run_eval(const EvalOptions& o) {
   const size_t arm_command_readers = 1 + (o.policy == "vla" || openpi ? 1 : 0) + (our_learner ? 1 : 0);
   auto wait_for_sim_and_policy = [&] {
     wait_until(
-        external || external_policy ? o.join_timeout_s : kLocalJoinS,
+        external ? o.join_timeout_s : kLocalJoinS,
         [&] {
           return client.command_readers() >= command_readers && client.status_writers() >= 1 &&
-                 (!external_policy || client.action_writers() >= 1) && services.ready(Supervisor::Scope::run);
+                 services.ready(Supervisor::Scope::run);
         },
-        [&] {
-          if (external_policy && client.action_writers() == 0 && client.status_writers() >= 1)
-            return std::string("no policy (a publisher of ttvla/action, docs/POLICY.md)");
-          return "the sim" + std::string(command_readers > 1 ? " and the inference service" : "");
-        });
+        [&] { return "the sim" + std::string(command_readers > 1 ? " and the inference service" : ""); });
+    if (external_policy)
+      wait_until(o.join_timeout_s, [&] { return client.action_writers() >= 1; },
+                 [&] { return std::string("no policy (a publisher of ttvla/action, docs/POLICY.md)"); });
   };
   // A learning arm starts once the learner reads commands (sim + inference + learner), the
   // reward service publishes progress, and this run's reader of actions has matched (the

@@ -25,7 +25,8 @@ std::string tick_text(double v) {
 }  // namespace
 
 std::vector<double> round_ticks(double lo, double hi, int count) {
-  if (!(hi > lo)) hi = lo + 1;
+  if (!std::isfinite(lo) || !std::isfinite(hi)) return {0.0, 1.0};
+  if (!(hi > lo)) hi = lo + std::max(1.0, std::abs(lo) * 1e-6);
   const double raw = (hi - lo) / std::max(1, count);
   const double magnitude = std::pow(10.0, std::floor(std::log10(raw)));
   double step = magnitude;
@@ -34,9 +35,15 @@ std::vector<double> round_ticks(double lo, double hi, int count) {
       step = m * magnitude;
       break;
     }
-  std::vector<double> ticks;
   const double first = std::floor(lo / step + 1e-9) * step;
-  for (double v = first; v < hi + step * (1 - 1e-9); v += step) ticks.push_back(std::abs(v) < step * 1e-9 ? 0.0 : v);
+  // A step too small to move at this magnitude (or not finite): the bounds themselves.
+  if (!std::isfinite(step) || step <= 0 || first + step == first) return {lo, hi};
+  std::vector<double> ticks;
+  for (int i = 0; i <= 4 * count + 2; ++i) {
+    const double v = first + i * step;
+    ticks.push_back(std::abs(v) < step * 1e-9 ? 0.0 : v);
+    if (v >= hi - step * 1e-9) break;
+  }
   return ticks;
 }
 

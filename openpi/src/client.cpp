@@ -22,7 +22,9 @@ struct PolicyClient::Impl {
   // State of the current connection; handlers of an older one (generation) are ignored.
   uint64_t generation = 0;
   websocketpp::connection_hdl handle;
+  WsClient::connection_ptr pending;  // the current connection, opening or open
   bool open = false, closed = false;
+  bool ready = false;  // open and its metadata frame read: requests may go
   std::string close_reason;
   std::string lost;  // why the last open connection ended, if the server ended it
   std::deque<std::pair<websocketpp::frame::opcode::value, std::string>> inbox;
@@ -42,18 +44,26 @@ struct PolicyClient::Impl {
     if (io.joinable()) io.join();
   }
 
+  // Ends the current connection, open or still opening: its handlers stop counting (a new
+  // generation), so a handshake that completes late can never pass for a fresh connection.
   void drop(const std::string& why) {
-    websocketpp::connection_hdl h;
+    WsClient::connection_ptr con;
+    bool was_open;
     {
       std::lock_guard<std::mutex> lock(mutex);
-      if (!open) return;
-      open = false;
-      closed = true;
       ++generation;
-      h = handle;
+      was_open = open;
+      open = ready = false;
+      closed = true;
+      con = std::move(pending);
     }
-    websocketpp::lib::error_code ec;
-    ws.close(h, websocketpp::close::status::going_away, why, ec);  // best effort
+    if (!con) return;
+    if (was_open) {
+      websocketpp::lib::error_code ec;
+      ws.close(con->get_handle(), websocketpp::close::status::going_away, why, ec);  // best effort
+    } else {
+      ws.get_io_service().post([con] { con->terminate(websocketpp::lib::error_code()); });
+    }
   }
 
   // Waits until `ready` or the deadline; false on timeout.
@@ -72,13 +82,15 @@ void PolicyClient::connect() {
   websocketpp::lib::error_code ec;
   WsClient::connection_ptr con = s.ws.get_connection(s.options.uri, ec);
   if (ec) throw ServerError("policy server " + s.options.uri + ": " + ec.message());
+  con->set_open_handshake_timeout(static_cast<long>(s.options.connect_timeout.count()));
   uint64_t gen;
   {
     std::lock_guard<std::mutex> lock(s.mutex);
     gen = ++s.generation;
-    s.open = s.closed = false;
+    s.open = s.closed = s.ready = false;
     s.close_reason.clear();
     s.inbox.clear();
+    s.pending = con;
   }
   con->set_open_handler([&s, gen](websocketpp::connection_hdl h) {
     std::lock_guard<std::mutex> lock(s.mutex);
@@ -103,7 +115,7 @@ void PolicyClient::connect() {
     s.close_reason = "closed with code " + std::to_string(c->get_remote_close_code()) +
                      (c->get_remote_close_reason().empty() ? "" : " (" + c->get_remote_close_reason() + ")");
     if (s.open) s.lost = s.close_reason;
-    s.open = false;
+    s.open = s.ready = false;
     s.closed = true;
     s.changed.notify_all();
   });
@@ -134,11 +146,12 @@ void PolicyClient::connect() {
   }
   s.metadata.assign(payload.begin(), payload.end());
   s.lost.clear();
+  s.ready = true;
 }
 
 bool PolicyClient::connected() const {
   std::lock_guard<std::mutex> lock(impl_->mutex);
-  return impl_->open;
+  return impl_->ready;
 }
 
 void PolicyClient::disconnect() { impl_->drop("client disconnect"); }
@@ -148,7 +161,7 @@ const std::vector<uint8_t>& PolicyClient::call(const std::vector<uint8_t>& reque
   websocketpp::connection_hdl h;
   {
     std::lock_guard<std::mutex> lock(s.mutex);
-    if (!s.open) throw ServerError("policy server " + s.options.uri + ": not connected");
+    if (!s.ready) throw ServerError("policy server " + s.options.uri + ": not connected");
     s.inbox.clear();
     h = s.handle;
   }

@@ -75,8 +75,13 @@ const msgpack::object* find(const msgpack::object& map, const std::string& key,
 }
 
 msgpack::object_handle unpack(const uint8_t* bytes, size_t size, const char* what) {
+  // msgpack-cxx reserves what a container declares before reading its elements: a 5-byte array
+  // header can claim 2^32 of them. No container of a valid frame holds more entries than the
+  // frame has bytes, and ours nest at most a few levels.
+  const auto n = static_cast<std::size_t>(size);
+  const msgpack::unpack_limit limit(/*array=*/n, /*map=*/n / 2, /*str=*/n, /*bin=*/n, /*ext=*/0, /*depth=*/16);
   try {
-    return msgpack::unpack(reinterpret_cast<const char*>(bytes), size);
+    return msgpack::unpack(reinterpret_cast<const char*>(bytes), size, nullptr, nullptr, limit);
   } catch (const std::exception& e) {
     throw ProtocolError(std::string(what) + " is not msgpack (" + std::to_string(size) + " bytes): " + e.what());
   }

@@ -126,7 +126,7 @@ void resize_with_pad(const uint8_t* rgb, int width, int height, int out_width, i
   // fast path for integer factors; INTER_AREA at 640 -> 224 directly costs 6x more), then
   // bilinear for the rest (a factor below 2): close to PIL's antialiased bilinear, which
   // openpi uses, at a sixth of the cost.
-  const int k = static_cast<int>(ratio);
+  const int k = std::min({static_cast<int>(ratio), width, height});
   if (k >= 2) {
     thread_local cv::Mat reduced;
     cv::resize(src, reduced, cv::Size(width / k, height / k), 0, 0, cv::INTER_AREA);
@@ -170,8 +170,38 @@ std::array<float, 7> control_of(const Mapping& m, const double* row) {
   return c;
 }
 
-void make_request(const Mapping& m, const Frame& f, const ProgressSince* progress, std::vector<uint8_t>& scratch,
-                  Request& out) {
+void ProgressLog::add(uint64_t episode_id, uint32_t step, float progress) {
+  if (!episodes_.empty() && episode_id < episodes_.begin()->first && episodes_.size() >= 2) return;  // too old
+  episodes_[episode_id].by_step[step] = progress;
+  while (episodes_.size() > 2) episodes_.erase(episodes_.begin());
+}
+
+ProgressSince ProgressLog::take_unsent(uint64_t episode_id) {
+  ProgressSince out;
+  out.episode_id = episode_id;
+  const auto e = episodes_.find(episode_id);
+  if (e == episodes_.end()) return out;
+  auto& [by_step, sent_through] = e->second;
+  for (auto it = by_step.upper_bound(sent_through); it != by_step.end(); ++it) {
+    out.steps.push_back(it->first);
+    out.progress.push_back(it->second);
+    if (const auto prev = by_step.find(it->first - 1); prev != by_step.end()) {
+      out.reward_steps.push_back(it->first);
+      out.reward.push_back(it->second - prev->second);
+    }
+    sent_through = it->first;
+  }
+  return out;
+}
+
+ProgressSince ProgressLog::take_unsent_before(uint64_t episode_id) {
+  auto it = episodes_.lower_bound(episode_id);
+  if (it == episodes_.begin()) return {};
+  return take_unsent(std::prev(it)->first);
+}
+
+void make_request(const Mapping& m, const Frame& f, const ProgressSince* progress, const ProgressSince* previous,
+                  std::vector<uint8_t>& scratch, Request& out) {
   out.fields.clear();
   resize_with_pad(f.rgb, f.width, f.height, m.image_width, m.image_height, scratch);
   const ArrayView image{"|u1", {m.image_height, m.image_width, 3}, scratch.data(), scratch.size()};
@@ -179,12 +209,20 @@ void make_request(const Mapping& m, const Frame& f, const ProgressSince* progres
   if (!m.wrist_image_key.empty()) out.add(m.wrist_image_key, image);  // the cell has one camera
   out.add(m.state_key, float64_array(state_of(m, f.proprio)));
   out.add(m.prompt_key, f.instruction);
-  if (m.forward_progress && progress) {
-    out.add("ttvla/episode_id", static_cast<int64_t>(f.episode_id));
-    out.add("ttvla/step", static_cast<int64_t>(f.step));
-    out.add("ttvla/progress_steps", progress->steps);
-    out.add("ttvla/progress", progress->progress);
-    out.add("ttvla/reward", progress->reward);
+  if (!progress) return;
+  out.add("ttvla/episode_id", static_cast<int64_t>(f.episode_id));
+  out.add("ttvla/step", static_cast<int64_t>(f.step));
+  out.add("ttvla/continual", int64_t{f.continual ? 1 : 0});
+  auto add_progress = [&](const std::string& prefix, const ProgressSince& p) {
+    out.add(prefix + "progress_steps", p.steps);
+    out.add(prefix + "progress", p.progress);
+    out.add(prefix + "reward_steps", p.reward_steps);
+    out.add(prefix + "reward", p.reward);
+  };
+  add_progress("ttvla/", *progress);
+  if (previous && !previous->empty()) {
+    out.add("ttvla/previous_episode_id", static_cast<int64_t>(previous->episode_id));
+    add_progress("ttvla/previous_", *previous);
   }
 }
 

@@ -15,6 +15,7 @@
 #include "ttvla/common/log.h"
 #include "ttvla/common/shutdown.h"
 #include "ttvla/common/stats.h"
+#include "ttvla/common/text.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/openpi/client.h"
 #include "ttvla/openpi/codec.h"
@@ -28,12 +29,13 @@ using Clock = std::chrono::steady_clock;
 double ms_since(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
 // The connection to the server. A request that finds it down reconnects, retrying with back-off
-// (0.25 s doubling to 2 s) for up to `reconnect_budget`, so a server that restarts costs no
-// episode; past that the request fails with the last reason.
+// (0.25 s doubling to 2 s), each try bounded by the connect timeout, all within
+// `reconnect_budget`, so a server that restarts costs no episode; past that the request fails
+// with the last reason. A request therefore takes at most the budget plus the call timeout.
 class Server {
  public:
   Server(openpi::PolicyClient::Options o, std::chrono::milliseconds reconnect_budget)
-      : client_(std::move(o)), reconnect_budget_(reconnect_budget) {}
+      : client_(o), reconnect_budget_(reconnect_budget), connect_timeout_(o.connect_timeout) {}
 
   // The reply to `request`; throws openpi::ServerError with the reason.
   const std::vector<uint8_t>& call(const std::vector<uint8_t>& request) {
@@ -53,7 +55,8 @@ class Server {
                      openpi::decode_metadata(client_.metadata().data(), client_.metadata().size()));
         return;
       } catch (const std::exception& e) {
-        if (Clock::now() + backoff > deadline || shutdown_requested()) fail(e.what());
+        // Another try only if it can run its whole connect timeout inside the budget.
+        if (Clock::now() + backoff + connect_timeout_ > deadline || shutdown_requested()) fail(e.what());
       }
       std::this_thread::sleep_for(backoff);
     }
@@ -67,32 +70,7 @@ class Server {
 
  private:
   openpi::PolicyClient client_;
-  std::chrono::milliseconds reconnect_budget_;
-};
-
-// The progress of the current episode, and what of it the server has not yet been sent.
-class ProgressLog {
- public:
-  void reset() {
-    by_step_.clear();
-    sent_through_ = -1;
-  }
-  void add(uint32_t step, float p) { by_step_[step] = p; }
-  openpi::ProgressSince since_last() {
-    openpi::ProgressSince out;
-    for (auto it = by_step_.upper_bound(sent_through_); it != by_step_.end(); ++it) {
-      out.steps.push_back(it->first);
-      out.progress.push_back(it->second);
-      if (const auto prev = by_step_.find(it->first - 1); it->first > 0 && prev != by_step_.end())
-        out.reward.push_back(it->second - prev->second);
-      sent_through_ = it->first;
-    }
-    return out;
-  }
-
- private:
-  std::map<int64_t, double> by_step_;
-  int64_t sent_through_ = -1;
+  std::chrono::milliseconds reconnect_budget_, connect_timeout_;
 };
 
 }  // namespace
@@ -135,7 +113,7 @@ int main(int argc, char** argv) {
       const std::vector<uint8_t> black(static_cast<size_t>(mapping.image_width) * mapping.image_height * 3, 0);
       const float proprio[8] = {0, 0, 0, 1, 0, 0, 0, 0};
       openpi::make_request(mapping, {black.data(), mapping.image_width, mapping.image_height, proprio, "warm up", 0, 0},
-                           nullptr, scratch, request);
+                           nullptr, nullptr, scratch, request);
       openpi::encode(request, request_bytes);
       const auto t0 = Clock::now();
       try {
@@ -158,8 +136,8 @@ int main(int argc, char** argv) {
                  mapping.replan_steps, mapping.forward_progress ? ", forwarding progress" : "");
 
     openpi::ActionQueue queue(mapping.replan_steps);
-    ProgressLog progress_log;
-    std::map<uint64_t, uint32_t> horizon_of;  // from the episode commands; a step at the horizon needs no action
+    openpi::ProgressLog progress_log;
+    std::map<uint64_t, msg::EpisodeCommand> command_of;  // the STARTs: the horizon needs no action; continual
     uint64_t episode = ~0ull;
     int64_t adapter_version = 0;
     uint64_t answered = 0, failed = 0, calls = 0;
@@ -174,31 +152,35 @@ int main(int argc, char** argv) {
     while (!shutdown_requested()) {
       actions.open_once_matched(observations);
       while (commands.try_take(c))
-        if (c.kind() == msg::START) horizon_of[c.episode_id()] = c.horizon_steps();
+        if (c.kind() == msg::START) command_of[c.episode_id()] = c;
       if (progress)
-        while (progress->try_take(p))
-          if (p.episode_id() == episode) progress_log.add(p.step(), p.estimate());
+        while (progress->try_take(p)) progress_log.add(p.episode_id(), p.step(), p.estimate());
       if (!observations.take(o, std::chrono::milliseconds(100), &meta)) continue;
       const auto received = Clock::now();
       if (o.episode_id() != episode) {
         episode = o.episode_id();
         queue.reset();
-        progress_log.reset();
-        while (horizon_of.size() > 64) horizon_of.erase(horizon_of.begin());
+        while (command_of.size() > 64) command_of.erase(command_of.begin());
       }
-      if (const auto h = horizon_of.find(o.episode_id()); h != horizon_of.end() && o.step() >= h->second) continue;
+      const auto command = command_of.find(o.episode_id());
+      if (command != command_of.end() && o.step() >= command->second.horizon_steps()) continue;
 
       std::string failure;
       double call_time_ms = 0;
       const bool calling = queue.empty();
       if (calling) {
         try {
-          openpi::ProgressSince since;
-          if (progress) since = progress_log.since_last();
+          // Progress goes to the server while a progress publisher is on the graph (a learning
+          // arm's reward service; none in a baseline arm).
+          const bool forwarding = progress && progress->matched() > 0;
+          const openpi::ProgressSince current = forwarding ? progress_log.take_unsent(o.episode_id()) : openpi::ProgressSince{};
+          const openpi::ProgressSince previous =
+              forwarding ? progress_log.take_unsent_before(o.episode_id()) : openpi::ProgressSince{};
           openpi::make_request(mapping,
                                {o.pixels().data(), static_cast<int>(o.width()), static_cast<int>(o.height()),
-                                o.proprio().data(), o.instruction().to_string(), o.episode_id(), o.step()},
-                               progress ? &since : nullptr, scratch, request);
+                                o.proprio().data(), o.instruction().to_string(), o.episode_id(), o.step(),
+                                command != command_of.end() && command->second.continual()},
+                               forwarding ? &current : nullptr, forwarding ? &previous : nullptr, scratch, request);
           openpi::encode(request, request_bytes);
           const auto t0 = Clock::now();
           const auto& reply_bytes = server.call(request_bytes);
@@ -226,7 +208,7 @@ int main(int argc, char** argv) {
       out.tokens().fill(0);  // not a tokenised policy (docs/POLICY.md)
       out.logp(0.0f);
       out.adapter_version(static_cast<uint32_t>(std::clamp<int64_t>(adapter_version, 0, UINT32_MAX)));
-      out.failure(failure.substr(0, 256));
+      out.failure(printable_text(failure, 256));
       if (failure.empty()) {
         const auto row = queue.pop();
         out.control() = openpi::control_of(mapping, row.data());

@@ -17,6 +17,7 @@
 #include "ttvla/bridge/sim_messages.h"
 #include "ttvla/common/log.h"
 #include "ttvla/common/shutdown.h"
+#include "ttvla/common/text.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/sim/env.h"
 
@@ -264,7 +265,7 @@ class SimService {
   }
 
   // The status reason of an episode its policy gave up on (within EpisodeStatus.reason's 256).
-  static std::string policy_failure(const std::string& failure) { return ("policy: " + failure).substr(0, 256); }
+  static std::string policy_failure(const std::string& failure) { return printable_text("policy: " + failure, 256); }
 
   Options options_;
   sim::Env env_;

@@ -3,7 +3,7 @@
 #include "ttvla/bridge/lora_messages.h"
 #include "ttvla/dds/validate.h"
 #include "ttvla/record/record.h"
-#include "fuzz_support.h"
+#include "fuzz_model.h"
 
 using namespace ttvla;
 

@@ -2,7 +2,7 @@
 // weights and as an adapter of a small one. Refusals are SafetensorsError or invalid_argument.
 #include "ttvla/policy/model.h"
 #include "ttvla/policy/safetensors.h"
-#include "fuzz_support.h"
+#include "fuzz_model.h"
 
 using namespace ttvla;
 

@@ -10,20 +10,7 @@
 #include <fstream>
 #include <string>
 
-#include "ttvla/common/rng.h"
-#include "../support/small_vla.h"
-
 namespace ttvla::fuzz {
-
-// A small CompactVla with rank-4 adapters on fc1, fc2 and head: what the LoRA inputs go into.
-inline policy::CompactVla small_adapted_vla() {
-  policy::CompactVla m = testing::small_vla(1);
-  policy::LoraTargets targets;
-  targets.config.rank = 4;
-  Rng rng(2);
-  m.attach_lora(targets, rng);
-  return m;
-}
 
 // Writes the input to this process's scratch file for `name` and returns its path.
 inline const std::string& as_file(const uint8_t* data, size_t size, const char* name) {

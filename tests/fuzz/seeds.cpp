@@ -12,7 +12,7 @@
 #include "ttvla/openpi/codec.h"
 #include "ttvla/orchestrator/ledger.h"
 #include "ttvla/record/record.h"
-#include "fuzz_support.h"
+#include "fuzz_model.h"
 #include "../support/messages.h"
 
 using namespace ttvla;

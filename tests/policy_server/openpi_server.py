@@ -140,7 +140,7 @@ def validate_observation(obs):
         raise ValueError(f"'observation/state' must have shape (8,), got {state.shape}")
     if not isinstance(obs["prompt"], str):
         raise TypeError(f"'prompt' must be a str, got {type(obs['prompt']).__name__}")
-    for key in ("ttvla/progress", "ttvla/reward"):
+    for key in ("ttvla/progress", "ttvla/reward", "ttvla/previous_progress", "ttvla/previous_reward"):
         if key in obs:
             _check_values(obs, key)
 
@@ -162,8 +162,12 @@ class TestPolicyServer:
         validate_observation(obs)
         start = time.monotonic()
         reply = {"actions": make_actions(self.action_horizon)}
-        if "ttvla/reward" in obs:
-            self.rewards_seen += len(obs["ttvla/reward"])
+        for key in ("ttvla/reward", "ttvla/previous_reward"):
+            if key in obs:
+                self.rewards_seen += len(obs[key])
+        for prefix in ("ttvla/", "ttvla/previous_"):
+            if prefix + "reward" in obs and len(obs[prefix + "reward"]) != len(obs[prefix + "reward_steps"]):
+                raise ValueError(f"{prefix}reward and {prefix}reward_steps differ in length")
         reply["policy_timing"] = {"infer_ms": (time.monotonic() - start) * 1000}
         if "ttvla/progress" in obs or "ttvla/reward" in obs:
             reply["adapter_version"] = int(self.rewards_seen // REWARDS_PER_ADAPTER_UPDATE)
@@ -349,7 +353,9 @@ async def _self_test():
 
             # Reward stand-in: adapter_version = rewards so far // 8 (one reward per request here).
             for i in range(1, 10):
-                await ws.send(packb(_observation(**{"ttvla/progress": np.array([0.1 * i]), "ttvla/reward": np.array([0.1])})))
+                fields = {"ttvla/progress": np.array([0.1 * i]), "ttvla/reward": np.array([0.1]),
+                          "ttvla/reward_steps": np.array([i], dtype=np.int64)}
+                await ws.send(packb(_observation(**fields)))
                 reply = unpackb(await asyncio.wait_for(ws.recv(), 5))
                 assert reply["adapter_version"] == i // 8, (i, reply.get("adapter_version"))
                 assert "prev_total_ms" in reply["server_timing"], reply

@@ -278,7 +278,12 @@ bool frame_transforms_from_sim_state(const uint8_t* sim_state_cdr, size_t size, 
   std::vector<Child> children = {{"ee", &s.ee_pose()}, {"ee_target", &s.ee_target_pose()}};
   for (const auto& b : s.objects()) children.push_back({"object/" + b.id().to_string(), &b.pose()});
   for (const auto& b : s.receptacles()) children.push_back({"receptacle/" + b.id().to_string(), &b.pose()});
-  out.resize(64 + children.size() * 160);  // each transform: ~72 bytes of numbers and its two names
+  // A bound on the size: the encapsulation and the sequence length, then per transform 8 bytes
+  // of time, two strings (4-byte length, text, NUL; up to 3 bytes of padding before the second
+  // length and 7 before the doubles) and 7 doubles.
+  size_t bound = 8;
+  for (const Child& c : children) bound += 8 + (4 + 6) + 3 + (4 + c.id.size() + 1) + 7 + 56;
+  out.resize(bound);
   eprosima::fastcdr::FastBuffer buffer(reinterpret_cast<char*>(out.data()), out.size());
   eprosima::fastcdr::Cdr cdr(buffer, eprosima::fastcdr::Cdr::LITTLE_ENDIANNESS, eprosima::fastcdr::Cdr::DDS_CDR);
   cdr.serialize_encapsulation();

@@ -154,6 +154,11 @@ TEST(ActionValidator, AcceptsAndRejectsByField) {
   a.logp(kNaN);
   EXPECT_EQ(reason_of(a), reason::kNonFinite);
   EXPECT_EQ(reason_of(msg::Action{}), reason::kSchemaVersion);
+  a.logp(-1.0f);
+  a.failure("policy server ws://h:8000: no reply within 5000 ms");  // a policy's failure: printable text
+  EXPECT_EQ(reason_of(a), "valid");
+  a.failure("Traceback (most recent call last):\n  File ...");
+  EXPECT_EQ(reason_of(a), reason::kBadString);
 }
 
 TEST(ProgressValidator, RejectsOutOfRangeAndMissingEstimator) {

@@ -138,3 +138,13 @@ TEST(OpenpiCodec, TheMetadataFrameMustBeAMap) {
   EXPECT_EQ(decode_metadata(bytes({0x80}).data(), 1), "{}");
   EXPECT_THROW(decode_metadata(bytes({0xc0}).data(), 1), ProtocolError);
 }
+
+TEST(OpenpiCodec, AContainerClaimingMoreEntriesThanTheFrameHasBytesIsRefusedWithoutAllocating) {
+  // An array header claiming 2^32 - 1 elements: msgpack-cxx would reserve ~64 GiB for it.
+  const auto huge = bytes({0xdd, 0xff, 0xff, 0xff, 0xff});
+  EXPECT_THROW(decode_reply(huge.data(), huge.size()), ProtocolError);
+  EXPECT_THROW(decode_metadata(huge.data(), huge.size()), ProtocolError);
+  std::vector<uint8_t> deep(64, 0x91);  // 64 nested one-element arrays
+  deep.push_back(0xc0);
+  EXPECT_THROW(decode_metadata(deep.data(), deep.size()), ProtocolError);
+}

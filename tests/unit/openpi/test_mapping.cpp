@@ -129,3 +129,38 @@ TEST(OpenpiMapping, TheQueueKeepsTheFirstReplanStepsOfEachChunk) {
   narrow.actions.resize(6);
   EXPECT_THROW(q.push_chunk(narrow), ProtocolError);
 }
+
+TEST(OpenpiMapping, ResizeWithPadKeepsLeftAndRight) {
+  std::vector<uint8_t> frame(640 * 480 * 3, 0), out;
+  for (int row = 0; row < 480; ++row)
+    for (int col = 320; col < 640; ++col) frame[(static_cast<size_t>(row) * 640 + col) * 3] = 255;
+  resize_with_pad(frame.data(), 640, 480, 224, 224, out);
+  auto red = [&](int row, int col) { return out[(static_cast<size_t>(row) * 224 + col) * 3]; };
+  EXPECT_EQ(red(112, 10), 0);
+  EXPECT_EQ(red(112, 213), 255);
+  EXPECT_EQ(red(10, 213), 0) << "padding, not picture";
+}
+
+TEST(OpenpiProgressLog, RewardsCarryTheirStepsAndAnEpisodesTailGoesWithTheNextRequest) {
+  ProgressLog log;
+  log.add(7, 0, 0.0f);
+  log.add(7, 1, 0.25f);
+  log.add(7, 3, 0.5f);  // step 2 never came
+  const ProgressSince first = log.take_unsent(7);
+  EXPECT_EQ(first.steps, (std::vector<int64_t>{0, 1, 3}));
+  EXPECT_EQ(first.reward_steps, (std::vector<int64_t>{1}));
+  EXPECT_DOUBLE_EQ(first.reward[0], 0.25);
+  EXPECT_TRUE(log.take_unsent(7).empty()) << "sent once";
+  log.add(7, 4, 1.0f);  // the final observation's, after the episode's last request
+  log.add(8, 0, 0.0f);
+  const ProgressSince tail = log.take_unsent_before(8);
+  EXPECT_EQ(tail.episode_id, 7u);
+  EXPECT_EQ(tail.steps, (std::vector<int64_t>{4}));
+  EXPECT_EQ(tail.reward_steps, (std::vector<int64_t>{4}));
+  EXPECT_DOUBLE_EQ(tail.reward[0], 0.5);
+  EXPECT_TRUE(log.take_unsent_before(8).empty());
+  EXPECT_EQ(log.take_unsent(8).steps, (std::vector<int64_t>{0}));
+  log.add(9, 0, 0.1f);
+  log.add(7, 5, 0.9f);  // older than the two kept: dropped
+  EXPECT_TRUE(log.take_unsent_before(8).empty());
+}

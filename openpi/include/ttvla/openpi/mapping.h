@@ -6,6 +6,7 @@
 #include <array>
 #include <cstdint>
 #include <deque>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -57,11 +58,33 @@ std::vector<double> state_of(const Mapping& m, const float* proprio);
 // One server action row (at least 7 values) as the cell's control (docs/POLICY.md).
 std::array<float, 7> control_of(const Mapping& m, const double* row);
 
-// Progress to forward: the values that arrived since the previous request.
+// Progress to forward: what arrived for one episode since the previous request.
 struct ProgressSince {
+  uint64_t episode_id = 0;
   std::vector<int64_t> steps;
   std::vector<double> progress;
-  std::vector<double> reward;  // p(t) - p(t - 1) for each forwarded step t whose predecessor is known
+  std::vector<int64_t> reward_steps;  // the forwarded steps t > 0 whose p(t - 1) is known
+  std::vector<double> reward;         // p(t) - p(t - 1) for each of them
+  bool empty() const { return steps.empty(); }
+};
+
+// The progress of the current and the previous episode, and what of it the server has not been
+// sent: the previous episode's last values (its final observation's among them) arrive after its
+// last request and go with the next episode's first.
+class ProgressLog {
+ public:
+  void add(uint64_t episode_id, uint32_t step, float progress);
+  // What of `episode_id` has not been sent yet; marks it sent.
+  ProgressSince take_unsent(uint64_t episode_id);
+  // The unsent rest of the latest episode before `episode_id` (empty if none).
+  ProgressSince take_unsent_before(uint64_t episode_id);
+
+ private:
+  struct Episode {
+    std::map<int64_t, double> by_step;
+    int64_t sent_through = -1;
+  };
+  std::map<uint64_t, Episode> episodes_;  // at most two: episode ids of a run increase
 };
 
 // The request for one observation; its image stays in `scratch`, which must outlive encoding.
@@ -72,9 +95,12 @@ struct Frame {
   std::string instruction;
   uint64_t episode_id;
   uint32_t step;
+  bool continual = false;  // the episode keeps the previous one's adaptation (EpisodeCommand.continual)
 };
-void make_request(const Mapping& m, const Frame& frame, const ProgressSince* progress, std::vector<uint8_t>& scratch,
-                  Request& out);
+// The ttvla/* fields (docs/POLICY.md) are added when `progress` is given: the current episode's,
+// and `previous` when it holds the unsent rest of the episode before.
+void make_request(const Mapping& m, const Frame& frame, const ProgressSince* progress, const ProgressSince* previous,
+                  std::vector<uint8_t>& scratch, Request& out);
 
 // The queue of one episode's actions: the first replan_steps rows of each chunk.
 class ActionQueue {

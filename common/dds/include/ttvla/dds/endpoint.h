@@ -69,7 +69,8 @@ class Writer {
   Writer& operator=(const Writer&) = delete;
 
   // Validates and publishes; false (logged, counted in reject_count()) when the sample is invalid
-  // or DDS refused it. Plain types (Action) are written through a loan of the writer's pool.
+  // or DDS refused it. Plain types (no strings or sequences) are written through a loan of the
+  // writer's pool.
   // Thread-safe (sample() is a single object: fill it from one thread at a time).
   [[nodiscard]] bool write(const T& sample);
 
