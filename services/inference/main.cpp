@@ -15,6 +15,7 @@
 // In realtime mode it never waits.
 #include <CLI/CLI.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
@@ -164,26 +165,33 @@ class InferenceService {
   // has not seen the episode's beginning and cannot send the adapters due. Either way, waits
   // resume with the next episode. Counted as matched writers of ttvla/lora_delta: a restarted
   // learner can join before the dead one's lease ends.
+  // By participant, not by count: a dead learner whose lease ends just as its replacement joins
+  // leaves the count at 1, and both changes must still be seen.
   void note_learners() {
-    const size_t learners = deltas_.matched();
-    if (learners == learners_) return;
-    if (learners < learners_) {
-      spdlog::warn("episode {}: a learner left the graph ({} remain); keeping adapter version {}{}", episode_, learners,
-                   adapter_version_, learners == 0 ? " and not waiting for updates for the rest of the episode" : "");
-      // A dead learner whose lease ends after its replacement joined changes nothing more.
-      if (learners == 0) learner_changed_this_episode_ = true;
-    } else {
-      spdlog::info("episode {}: a learner joined (a writer of ttvla/lora_delta; {} now)", episode_, learners);
+    std::vector<dds::GuidPrefix> learners = deltas_.matched_participants();
+    auto has = [](const std::vector<dds::GuidPrefix>& v, const dds::GuidPrefix& p) {
+      return std::find(v.begin(), v.end(), p) != v.end();
+    };
+    const size_t left = std::count_if(learners_.begin(), learners_.end(), [&](const auto& p) { return !has(learners, p); });
+    const size_t joined = std::count_if(learners.begin(), learners.end(), [&](const auto& p) { return !has(learners_, p); });
+    for (size_t i = 0; i < left; ++i)
+      spdlog::warn("episode {}: a learner left the graph ({} remain); keeping adapter version {}{}", episode_,
+                   learners.size(), adapter_version_,
+                   learners.empty() ? " and not waiting for updates for the rest of the episode" : "");
+    // A dead learner whose lease ends after its replacement joined changes nothing more.
+    if (left > 0 && learners.empty()) learner_changed_this_episode_ = true;
+    for (size_t i = 0; i < joined; ++i) {
+      spdlog::info("episode {}: a learner joined (a writer of ttvla/lora_delta; {} now)", episode_, learners.size());
       learner_changed_this_episode_ = true;
     }
-    learners_ = learners;
+    learners_ = std::move(learners);
   }
 
   // Lockstep with a learner present: wait (bounded) until the adapter due at `step` is applied:
   // floor(step / K) updates after the one the episode started with (0 unless continual).
   void wait_for_due_adapter(uint32_t step) {
     note_learners();
-    if (!lockstep_ || learners_ == 0 || learner_changed_this_episode_ || options_.update_interval <= 0) return;
+    if (!lockstep_ || learners_.empty() || learner_changed_this_episode_ || options_.update_interval <= 0) return;
     const uint32_t due = first_version_ + step / static_cast<uint32_t>(options_.update_interval);
     if (adapter_version_ >= due) return;
     const auto deadline = Clock::now() + std::chrono::milliseconds(options_.adapter_wait_ms);
@@ -256,7 +264,7 @@ class InferenceService {
   dds::Reader<msg::LoraDelta> deltas_;     // last member: its callback uses the members above
   std::map<uint64_t, msg::EpisodeCommand> commands_by_episode_;
   uint64_t episode_ = ~0ull, seed_ = 0;
-  size_t learners_ = 0;  // matched writers of ttvla/lora_delta, as last seen
+  std::vector<dds::GuidPrefix> learners_;  // the participants of the matched writers of ttvla/lora_delta, as last seen
   bool learner_changed_this_episode_ = false;
   bool lockstep_ = true, continual_ = false;
   uint32_t first_version_ = 0;  // the adapter version the episode started with
