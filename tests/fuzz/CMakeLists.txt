@@ -19,14 +19,15 @@ function(ttvla_fuzz_target name)
   add_test(NAME Fuzz.${name}
            COMMAND ${CMAKE_COMMAND} -E env ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=halt_on_error=1
                    $<TARGET_FILE:fuzz_${name}> -max_total_time=${TTVLA_FUZZ_SECONDS} -timeout=10 -rss_limit_mb=2048
-                   -malloc_limit_mb=1024 -print_final_stats=1 ${corpus}/${name} ${seeds}/${name})
+                   -malloc_limit_mb=1024 -print_final_stats=1 -artifact_prefix=${CMAKE_BINARY_DIR}/fuzz-findings/${name}-
+                   ${corpus}/${name} ${seeds}/${name})
   set_tests_properties(Fuzz.${name} PROPERTIES LABELS fuzz FIXTURES_REQUIRED fuzz_seeds)
   set(kept ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
   if(EXISTS ${kept})
-    add_test(NAME Fuzz.${name}.Regressions COMMAND $<TARGET_FILE:fuzz_${name}> -runs=0 ${kept})
+    add_test(NAME Fuzz.${name}.Regressions COMMAND $<TARGET_FILE:fuzz_${name}> -runs=0 -rss_limit_mb=2048 -malloc_limit_mb=1024 ${kept})
     set_tests_properties(Fuzz.${name}.Regressions PROPERTIES LABELS fuzz)
   endif()
-  file(MAKE_DIRECTORY ${corpus}/${name})
+  file(MAKE_DIRECTORY ${corpus}/${name} ${CMAKE_BINARY_DIR}/fuzz-findings)
 endfunction()
 
 ttvla_fuzz_target(topic_cdr ttvla_record ttvla_dds)

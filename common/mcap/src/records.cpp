@@ -404,6 +404,14 @@ void decompress_chunk(const std::string& path, uint64_t chunk_offset, const Chun
         first_frame_bytes == chunk.records_size && frame_size != chunk.uncompressed_size)
       throw FormatError(path, where + ": its zstd frame holds " + std::to_string(frame_size) +
                                   " bytes, uncompressed_size says " + std::to_string(chunk.uncompressed_size));
+    // Frames without a content size: their blocks bound what they can produce (found by fuzzing:
+    // an 812-byte file whose chunk claimed 2 GB; tests/fuzz/regressions/mcap).
+    const unsigned long long bound = ZSTD_decompressBound(chunk.records, chunk.records_size);
+    if (bound == ZSTD_CONTENTSIZE_ERROR)
+      throw FormatError(path, where + ": zstd: its records are not whole zstd frames");
+    if (chunk.uncompressed_size > bound)
+      throw FormatError(path, where + ": uncompressed_size " + std::to_string(chunk.uncompressed_size) +
+                                  " is more than its zstd frames can hold (" + std::to_string(bound) + ")");
     out.resize(chunk.uncompressed_size);
     const size_t n = ZSTD_decompressDCtx(dctx, out.data(), out.size(), chunk.records, chunk.records_size);
     if (ZSTD_isError(n)) throw FormatError(path, where + ": zstd: " + ZSTD_getErrorName(n));

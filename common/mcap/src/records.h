@@ -4,6 +4,7 @@
 
 #include "ttvla/mcap/mcap.h"
 
+#define ZSTD_STATIC_LINKING_ONLY  // ZSTD_decompressBound (exported by the shared library too)
 #include <zstd.h>
 
 #include <cassert>
@@ -39,7 +40,7 @@ constexpr uint64_t kFooterRecordBytes = kRecordPrefixBytes + kFooterContentBytes
 constexpr uint64_t kMessageHeaderBytes = 2 + 4 + 8 + 8;  // channel, sequence, log and publish time
 // A chunk may not claim more than this once decompressed: a corrupt size must not become a huge
 // allocation. Far above any chunk a recorder makes (WriterOptions::chunk_size_bytes is MiBs).
-constexpr uint64_t kMaxChunkUncompressedBytes = uint64_t(1) << 32;
+constexpr uint64_t kMaxChunkUncompressedBytes = uint64_t(512) << 20;
 
 std::string opcode_name(uint8_t opcode);  // "Chunk (0x06)", "unknown (0x42)"
 std::string hex_bytes(const uint8_t* data, size_t n);  // "89 4d 43 ..."
