@@ -23,15 +23,17 @@ const std::string& contract_idl() {
   return text;
 }
 
-const std::string& foxglove_raw_image_idl() {
-  // Foxglove's schema (foxglove-sdk, schemas/omgidl), with its Time struct inlined: MCAP
-  // schemas must be self-contained.
-  static const std::string text = R"idl(module foxglove {
+// Foxglove's schemas (foxglove-sdk, schemas/omgidl) with what they include inlined: MCAP schemas
+// must be self-contained. Each opens module foxglove with its Time struct.
+constexpr const char* kFoxgloveModuleWithTime = R"idl(module foxglove {
 struct Time {
   uint32 sec;
   uint32 nsec;
 };
-// A raw image
+)idl";
+
+const std::string& foxglove_raw_image_idl() {
+  static const std::string text = std::string(kFoxgloveModuleWithTime) + R"idl(// A raw image
 struct RawImage {
   // Timestamp of image
   Time timestamp;
@@ -54,14 +56,8 @@ struct RawImage {
 }
 
 const std::string& foxglove_frame_transforms_idl() {
-  // Foxglove's schemas (foxglove-sdk, schemas/omgidl) FrameTransforms, FrameTransform, Vector3,
-  // Quaternion and Time in one self-contained text.
-  static const std::string text = R"idl(module foxglove {
-struct Time {
-  uint32 sec;
-  uint32 nsec;
-};
-// A vector in 3D space that represents a direction only
+  // FrameTransforms with FrameTransform, Vector3 and Quaternion.
+  static const std::string text = std::string(kFoxgloveModuleWithTime) + R"idl(// A vector in 3D space that represents a direction only
 struct Vector3 {
   double x;
   double y;
