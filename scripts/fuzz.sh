@@ -25,13 +25,15 @@ if [ "$long" -eq 0 ]; then
   ctest --test-dir build-fuzz -L fuzz --output-on-failure
   exit
 fi
-B=build-fuzz/tests/fuzz
+bin=build-fuzz/bin
+data=build-fuzz/tests/fuzz
 mkdir -p build-fuzz/fuzz-findings
-"$B/ttvla-fuzz-seeds" "$B/seeds"
+"$bin/ttvla-fuzz-seeds" "$data/seeds"
 for t in "${targets[@]}"; do
-  mkdir -p "$B/corpus/$t"
+  mkdir -p "$data/corpus/$t"
   echo "== fuzz_$t ($long s)"
-  "$B/fuzz_$t" -max_total_time="$long" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 -print_final_stats=1 \
-    -artifact_prefix=build-fuzz/fuzz-findings/"$t"- "$B/corpus/$t" "$B/seeds/$t" 2>&1 |
-    grep -E "^#[0-9]+ +DONE|stat::number_of_executed_units|stat::peak_rss|ERROR|SUMMARY|cov:" | tail -4
+  "$bin/fuzz_$t" -max_total_time="$long" -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1024 -print_final_stats=1 \
+    -artifact_prefix=build-fuzz/fuzz-findings/"$t"- "$data/corpus/$t" "$data/seeds/$t" 2>&1 |
+    grep -E "^#[0-9]+ +DONE|stat::number_of_executed_units|stat::peak_rss|ERROR|SUMMARY|cov:" | tail -4 ||
+    echo "fuzz_$t: a finding; its input is in build-fuzz/fuzz-findings/"
 done

@@ -15,18 +15,38 @@ nlohmann::json EpisodeRecord::to_json() const {
   return j;
 }
 
+namespace {
+
+// nlohmann's get<uint64_t>() of a number like 1e76 is a float-to-integer conversion out of range,
+// undefined behaviour (found by fuzzing the ledger): integers must be written as integers.
+uint64_t unsigned_field(const nlohmann::json& j, const char* key) {
+  const nlohmann::json& v = j.at(key);
+  if (!v.is_number_integer() || (!v.is_number_unsigned() && v.get<int64_t>() < 0))
+    throw std::invalid_argument(std::string("'") + key + "' is not a non-negative integer");
+  return v.get<uint64_t>();
+}
+
+}  // namespace
+
 EpisodeRecord EpisodeRecord::from_json(const nlohmann::json& j) {
   EpisodeRecord r;
   r.task = j.at("task").get<std::string>();
   r.arm = j.at("arm").get<std::string>();
   r.policy = j.at("policy").get<std::string>();
-  r.seed = j.at("seed").get<uint64_t>();
-  r.episode_id = j.at("episode_id").get<uint64_t>();
+  r.seed = unsigned_field(j, "seed");
+  r.episode_id = unsigned_field(j, "episode_id");
   r.finished = j.at("finished").get<bool>();
   r.success = j.at("success").get<bool>();
   r.reason = j.at("reason").get<std::string>();
   r.wall_s = j.at("wall_s").get<double>();
-  if (j.contains("progress")) r.progress = j["progress"].get<std::vector<float>>();
+  if (j.contains("progress")) {
+    // Progress is in [0, 1], -1 where none came; anything else (1e300 would not even fit a float).
+    for (const double p : j["progress"].get<std::vector<double>>()) {
+      if (!(p == -1.0 || (p >= 0.0 && p <= 1.0)))
+        throw std::invalid_argument("'progress' holds " + std::to_string(p) + ", expected values in [0, 1] or -1");
+      r.progress.push_back(static_cast<float>(p));
+    }
+  }
   if (j.contains("updates")) {
     if (!j["updates"].is_array()) throw std::invalid_argument("'updates' is not an array");
     r.updates = j["updates"];

@@ -78,6 +78,22 @@ TEST(RunLedger, AMalformedLineNamesItsNumber) {
   std::filesystem::remove_all(dir);
 }
 
+// Numbers that do not fit their field are refused, not converted (a seed of 1e76 as a uint64 is
+// undefined behaviour; found by fuzzing).
+TEST(EpisodeRecord, NumbersThatDoNotFitTheirFieldAreRefused) {
+  nlohmann::json j = record("object", "baseline", 3, true).to_json();
+  EXPECT_EQ(EpisodeRecord::from_json(j).seed, 3u);
+  j["seed"] = 1e76;
+  EXPECT_THROW(EpisodeRecord::from_json(j), std::invalid_argument);
+  j["seed"] = -1;
+  EXPECT_THROW(EpisodeRecord::from_json(j), std::invalid_argument);
+  j["seed"] = 3;
+  j["progress"] = {0.0, 1e300};
+  EXPECT_THROW(EpisodeRecord::from_json(j), std::invalid_argument);
+  j["progress"] = {-1.0, 0.5, 1.0};
+  EXPECT_EQ(EpisodeRecord::from_json(j).progress, (std::vector<float>{-1.0f, 0.5f, 1.0f}));
+}
+
 TEST(ShardPlan, SplitsTrialsOrWholeTasks) {
   const ShardPlan pairs{.trials = 4, .count = 2, .by_task = false};
   EXPECT_EQ(pairs.shard_of(0, 0), 0);
