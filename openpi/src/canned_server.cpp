@@ -9,7 +9,11 @@
 
 namespace ttvla::openpi {
 
-using WsServer = websocketpp::server<websocketpp::config::asio>;
+// Reads of 1 MiB: a request (two 224x224 images, 300 KB) in one read instead of 19 of 16 KiB.
+struct CannedConfig : websocketpp::config::asio {
+  static const size_t connection_read_buffer_size = size_t{1} << 20;
+};
+using WsServer = websocketpp::server<CannedConfig>;
 
 struct CannedServer::Impl {
   WsServer ws;
@@ -27,6 +31,10 @@ CannedServer::CannedServer(std::vector<uint8_t> metadata, std::vector<uint8_t> r
   s.ws.clear_error_channels(websocketpp::log::elevel::all);
   s.ws.init_asio();
   s.ws.set_reuse_addr(true);
+  s.ws.set_socket_init_handler([](websocketpp::connection_hdl, websocketpp::lib::asio::ip::tcp::socket& socket) {
+    websocketpp::lib::asio::error_code ec;
+    socket.set_option(websocketpp::lib::asio::ip::tcp::no_delay(true), ec);
+  });
   s.ws.set_open_handler([&s](websocketpp::connection_hdl h) {
     websocketpp::lib::error_code ec;
     s.ws.send(h, s.metadata.data(), s.metadata.size(), websocketpp::frame::opcode::binary, ec);

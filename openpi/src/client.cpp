@@ -34,6 +34,12 @@ struct PolicyClient::Impl {
     ws.clear_access_channels(websocketpp::log::alevel::all);
     ws.clear_error_channels(websocketpp::log::elevel::all);
     ws.init_asio();
+    // Requests are one message each way: no Nagle delay on the small frames (asyncio servers,
+    // openpi's among them, set TCP_NODELAY on their side too).
+    ws.set_socket_init_handler([](websocketpp::connection_hdl, websocketpp::lib::asio::ip::tcp::socket& socket) {
+      websocketpp::lib::asio::error_code ec;
+      socket.set_option(websocketpp::lib::asio::ip::tcp::no_delay(true), ec);
+    });
     ws.start_perpetual();
     io = std::thread([this] { ws.run(); });
   }
