@@ -125,7 +125,8 @@ void record_steps(const std::string& path, uint32_t steps, std::chrono::millisec
   // The writer's account: what it chunked is what the file's chunks hold, uncompressed.
   const record::WriterStats stats = recorder.writer_stats();
   uint64_t chunked = 0;
-  for (const auto& chunk : mcap::Reader(path).chunk_indexes()) chunked += chunk.uncompressed_size;
+  const mcap::Reader recorded(path);  // a named reader: a temporary would die before the loop ran
+  for (const auto& chunk : recorded.chunk_indexes()) chunked += chunk.uncompressed_size;
   EXPECT_EQ(stats.input_bytes, chunked);
   EXPECT_GT(stats.cpu_s, 0.0);
   EXPECT_GE(stats.queue_peak_bytes, record::encode(make_observation(5, 0)).size()) << "a frame waited in the queue";

@@ -181,7 +181,8 @@ TEST_P(McapRoundTrip, MessagesAcrossManyChunksReadBackIdenticalWithMatchingStati
     written_stats = w.statistics();
     EXPECT_EQ(w.bytes_written(), std::filesystem::file_size(path));
     uint64_t chunked = 0;
-    for (const ChunkIndex& c : Reader(path).chunk_indexes()) chunked += c.uncompressed_size;
+    const Reader written_file(path);  // a named reader: a temporary would die before the loop ran
+    for (const ChunkIndex& c : written_file.chunk_indexes()) chunked += c.uncompressed_size;
     EXPECT_EQ(w.chunked_bytes(), chunked);
   }
 
