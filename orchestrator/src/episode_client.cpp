@@ -54,7 +54,7 @@ EpisodeOutcome EpisodeClient::run(const EpisodeSpec& spec, const std::function<s
   };
   auto take_actions = [&] {
     while (actions_.try_take(action)) {
-      if (action.episode_id() != rec.episode_id || action.failure().size() > 0) continue;  // a failure is no action
+      if (action.episode_id() != rec.episode_id || dds::is_policy_failure(action)) continue;
       ++out.actions.count;
       out.actions.newest_adapter = std::max(out.actions.newest_adapter, action.adapter_version());
       out.actions.last_step = std::max<int64_t>(out.actions.last_step, action.step());

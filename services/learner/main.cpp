@@ -167,7 +167,7 @@ class LearnerService {
 
   void on_action(const msg::Action& a) {
     // A policy's failure is no action: nothing was done at that step (the episode ends there).
-    if (a.failure().size() > 0)
+    if (dds::is_policy_failure(a))
       return bad_actions_.count({"policy_failure", "episode " + std::to_string(a.episode_id()) + ", step " +
                                                        std::to_string(a.step())});
     if (!ensure_episode(a.episode_id())) return count(learner::Verdict::old_episode, bad_actions_, a.episode_id(), a.step());

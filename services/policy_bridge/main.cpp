@@ -143,8 +143,13 @@ int main(int argc, char** argv) {
     uint64_t answered = 0, failed = 0, calls = 0;
     // Per step: the server call's round trip, the server's own inference time (as it reports it),
     // and the bridge's own time (resize, encode, decode, answer) on steps that called the server
-    // and on steps answered from the queue.
+    // and on steps answered from the queue. The latest kKept of each: a bridge runs for days.
+    constexpr size_t kKept = 20000;
     std::vector<double> call_ms, server_ms, own_ms_calling, own_ms_queued;
+    auto keep = [](std::vector<double>& v, double x) {
+      if (v.size() >= kKept) v.erase(v.begin(), v.begin() + kKept / 2);
+      v.push_back(x);
+    };
     msg::Observation o;
     msg::EpisodeCommand c;
     msg::Progress p;
@@ -194,8 +199,8 @@ int main(int argc, char** argv) {
             server.fail("policy server " + server.uri() + " answered a malformed reply: " + e.what());
           }
           if (reply.adapter_version) adapter_version = *reply.adapter_version;
-          call_ms.push_back(call_time_ms);
-          if (reply.server_infer_ms) server_ms.push_back(*reply.server_infer_ms);
+          keep(call_ms, call_time_ms);
+          if (reply.server_infer_ms) keep(server_ms, *reply.server_infer_ms);
         } catch (const std::exception& e) {
           failure = e.what();
           queue.reset();
@@ -217,7 +222,7 @@ int main(int argc, char** argv) {
         if (failed++ < 20) spdlog::warn("episode {} step {}: {}", o.episode_id(), o.step(), failure);
       }
       const double total_ms = ms_since(received);
-      if (failure.empty()) (calling ? own_ms_calling : own_ms_queued).push_back(total_ms - call_time_ms);
+      if (failure.empty()) keep(calling ? own_ms_calling : own_ms_queued, total_ms - call_time_ms);
       out.latency_us(static_cast<uint32_t>(total_ms * 1000.0));
       if (writer.write(out)) ++answered;
     }

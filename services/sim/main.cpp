@@ -150,7 +150,7 @@ class SimService {
         ++stale_actions_;  // an answer to another episode or step (late, duplicate, foreign)
         continue;
       }
-      if (a.failure().size() > 0) {
+      if (dds::is_policy_failure(a)) {
         *failure = a.failure().to_string();
         return ActionWait::policy_failed;
       }
@@ -170,7 +170,7 @@ class SimService {
         ++stale_actions_;
         continue;
       }
-      if (a.failure().size() > 0) {
+      if (dds::is_policy_failure(a)) {
         *failure = a.failure().to_string();
         continue;
       }
@@ -240,8 +240,9 @@ class SimService {
         sim::Action newest = action;
         const bool got = newest_action(id, t, &newest, &failure);
         if (!failure.empty()) {
-          spdlog::warn("episode {} step {}: {}", id, t, policy_failure(failure));
-          publish_status(c, msg::FAILED, t, false, policy_failure(failure));
+          const std::string why = policy_failure(failure);
+          spdlog::warn("episode {} step {}: {}", id, t, why);
+          publish_status(c, msg::FAILED, t, false, why);
           return;
         }
         if (got) {

@@ -63,4 +63,8 @@ T make_sample() {
   return sample;
 }
 
+// An Action that says why its policy cannot answer (Action.failure, idl/ttvla.idl) instead of
+// acting: the sim ends the episode with it, and nobody counts it as an action.
+inline bool is_policy_failure(const msg::Action& a) { return a.failure().size() > 0; }
+
 }  // namespace ttvla::dds
