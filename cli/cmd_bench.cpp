@@ -21,7 +21,7 @@
 
 #include "commands.h"
 #include "process.h"
-#include "ttvla/bridge/sim_messages.h"
+#include "ttvla/bridge/conversions.h"
 #include "ttvla/dds/domain_lease.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/latency.h"

@@ -14,7 +14,7 @@
 #include <nlohmann/json.hpp>
 
 #include "commands.h"
-#include "ttvla/bridge/sim_messages.h"
+#include "ttvla/bridge/conversions.h"
 #include "ttvla/dds/topics.h"
 #include "ttvla/openpi/canned_server.h"
 #include "ttvla/openpi/client.h"

@@ -27,7 +27,7 @@
 
 #include "commands.h"
 #include "process.h"
-#include "ttvla/bridge/sim_messages.h"
+#include "ttvla/bridge/conversions.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/record/record.h"
 #include "ttvla/sim/env.h"

@@ -100,6 +100,17 @@ int shutdown_fd() {
   return g_pipe[0];
 }
 
+ShutdownWatch::ShutdownWatch(std::function<void()> on_shutdown)
+    : thread_([this, on_shutdown = std::move(on_shutdown)] {
+        while (!done_.load())
+          if (wait_for_shutdown(std::chrono::milliseconds(100))) return on_shutdown();
+      }) {}
+
+ShutdownWatch::~ShutdownWatch() {
+  done_.store(true);
+  thread_.join();
+}
+
 void reset_shutdown_for_testing() {
   ensure_pipe();
   char buffer[64];

@@ -126,11 +126,18 @@ int main(int argc, char** argv) {
     }
 
     dds::Participant participant({.name = "ttvla-policy-bridge"});
+    dds::Waiter waiter;  // before the endpoints: they notify it until they are gone
     dds::Reader<msg::Observation> observations(participant);
     dds::Reader<msg::EpisodeCommand> commands(participant);
     std::optional<dds::Reader<msg::Progress>> progress;
     if (mapping.forward_progress) progress.emplace(participant);
     dds::AnswerWriter<msg::Action> actions(participant);
+    observations.attach(waiter);
+    commands.attach(waiter);
+    if (progress) progress->attach(waiter);
+    actions.attach(waiter);
+    // Wakes the loop below on shutdown, which otherwise waits for the next sample.
+    ShutdownWatch watch([&] { waiter.notify(); });
     spdlog::info("ready on domain {}: server {}, image {}x{}, state {} values, replan every {} steps{}",
                  participant.domain_id(), uri, mapping.image_width, mapping.image_height, mapping.state_size(),
                  mapping.replan_steps, mapping.forward_progress ? ", forwarding progress" : "");
@@ -155,12 +162,16 @@ int main(int argc, char** argv) {
     msg::Progress p;
     dds::SampleMeta meta;
     while (!shutdown_requested()) {
+      const uint64_t seen = waiter.count();
       actions.open_once_matched(observations);
       while (commands.try_take(c))
         if (c.kind() == msg::START) command_of[c.episode_id()] = c;
       if (progress)
         while (progress->try_take(p)) progress_log.add(p.episode_id(), p.step(), p.estimate());
-      if (!observations.take(o, std::chrono::milliseconds(100), &meta)) continue;
+      if (!observations.try_take(o, &meta)) {
+        waiter.wait(seen, std::chrono::seconds(1));
+        continue;
+      }
       const auto received = Clock::now();
       if (o.episode_id() != episode) {
         episode = o.episode_id();

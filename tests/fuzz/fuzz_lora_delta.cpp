@@ -1,6 +1,6 @@
 // A LoraDelta as ttvla-inference applies it: decoded, sealed (so that mutations reach the stages
 // after the checksum), validated, turned into an adapter and imported into a small CompactVla.
-#include "ttvla/bridge/lora_messages.h"
+#include "ttvla/bridge/conversions.h"
 #include "ttvla/dds/validate.h"
 #include "ttvla/record/record.h"
 #include "fuzz_model.h"

@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include "ttvla/bridge/lora_messages.h"
+#include "ttvla/bridge/conversions.h"
 #include "ttvla/dds/topics.h"
 #include "ttvla/dds/validate.h"
 #include "ttvla/mcap/mcap.h"

@@ -7,7 +7,7 @@
 #include <filesystem>
 #include <limits>
 
-#include "ttvla/bridge/lora_messages.h"
+#include "ttvla/bridge/conversions.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/policy/model.h"
 #include "../support/raw_writer.h"

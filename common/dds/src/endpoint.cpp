@@ -21,7 +21,6 @@
 #include <atomic>
 #include <new>
 #include <stdexcept>
-#include <thread>
 #include <type_traits>
 #include <utility>
 
@@ -105,16 +104,22 @@ eprosima::fastrtps::Duration_t to_duration(std::chrono::nanoseconds d) {
 
 int64_t to_ns(const eprosima::fastrtps::rtps::Time_t& t) { return static_cast<int64_t>(t.to_ns()); }
 
-// Polls a matched count until it reaches `count` (matching happens once per peer; 5 ms is plenty).
-template <typename CountFn>
-bool poll_matched(CountFn current, size_t count, std::chrono::milliseconds timeout) {
-  const auto deadline = std::chrono::steady_clock::now() + timeout;
-  while (true) {
-    if (current() >= count) return true;
-    if (std::chrono::steady_clock::now() >= deadline) return false;
-    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+// The wake-ups of one endpoint: its own (match waits block on it) and the one its owner
+// attached (a node's loop), both notified from the DDS listener.
+class EndpointWaiters {
+ public:
+  void notify() {
+    own.notify();
+    if (Waiter* w = attached.load()) w->notify();
   }
-}
+  // Blocks until the matched count reaches `count` (re-read after every match change).
+  template <typename CountFn>
+  bool wait_matched(CountFn current, size_t count, std::chrono::milliseconds timeout) const {
+    return own.wait_until([&] { return current() >= count; }, timeout);
+  }
+  Waiter own;
+  std::atomic<Waiter*> attached{nullptr};
+};
 
 // The remote participants an endpoint is matched with, kept from its matched listener (Fast DDS
 // 2.9 does not implement get_matched_subscriptions / get_matched_publications). The handle of a
@@ -163,12 +168,14 @@ struct Writer<T>::Impl : public fdds::DataWriterListener {
   std::atomic<uint64_t> written{0};
   std::atomic<uint64_t> failures{0};
   MatchedParticipants peers;
+  EndpointWaiters waiters;
   T sample;
 
   explicit Impl(std::string where) : rejects(std::move(where)) {}
 
   void on_publication_matched(fdds::DataWriter*, const fdds::PublicationMatchedStatus& status) override {
     peers.update(status.last_subscription_handle, status.current_count_change);
+    waiters.notify();
   }
 };
 
@@ -244,7 +251,12 @@ T& Writer<T>::sample() {
 
 template <typename T>
 bool Writer<T>::wait_for_matched(size_t count, std::chrono::milliseconds timeout) const {
-  return poll_matched([this] { return matched(); }, count, timeout);
+  return impl_->waiters.wait_matched([this] { return matched(); }, count, timeout);
+}
+
+template <typename T>
+void Writer<T>::attach(Waiter& waiter) {
+  impl_->waiters.attached.store(&waiter);
 }
 
 template <typename T>
@@ -261,7 +273,7 @@ std::vector<GuidPrefix> Writer<T>::matched_participants() const {
 
 template <typename T>
 bool Writer<T>::wait_for_match_with(const GuidPrefix& participant, std::chrono::milliseconds timeout) const {
-  return poll_matched([&] { return impl_->peers.contains(participant) ? 1u : 0u; }, 1, timeout);
+  return impl_->waiters.wait_matched([&] { return impl_->peers.contains(participant) ? 1u : 0u; }, 1, timeout);
 }
 
 template <typename T>
@@ -296,6 +308,7 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
   RejectStats rejects;
   std::atomic<uint64_t> received{0};
   MatchedParticipants peers;
+  EndpointWaiters waiters;
   Callback callback;
 
   std::mutex take_mutex;  // guards `scratch` (deserialisation target) and the take itself
@@ -306,12 +319,14 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
 
   explicit Impl(std::string where) : rejects(std::move(where)) {}
 
-  // Takes the next valid sample into `out` (swap with the scratch, so buffers are reused).
-  bool take_one(T& out, SampleMeta* meta) {
+  // Takes the next valid sample of `from` into `out` (swap with the scratch, so buffers are
+  // reused). The listener passes the DataReader it is given: it can run before
+  // create_datareader() has returned and set `reader`.
+  bool take_one(fdds::DataReader* from, T& out, SampleMeta* meta) {
     std::lock_guard<std::mutex> lock(take_mutex);
     fdds::SampleInfo info;
     while (true) {
-      const ReturnCode_t rc = reader->take_next_sample(&scratch, &info);
+      const ReturnCode_t rc = from->take_next_sample(&scratch, &info);
       if (rc == ReturnCode_t::RETCODE_NO_DATA) return false;
       if (rc != ReturnCode_t::RETCODE_OK) {
         spdlog::warn("Reader<{}>: take failed (return code {})", topic_name, rc());
@@ -337,12 +352,14 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
 
   void on_subscription_matched(fdds::DataReader*, const fdds::SubscriptionMatchedStatus& status) override {
     peers.update(status.last_publication_handle, status.current_count_change);
+    waiters.notify();
   }
 
-  void on_data_available(fdds::DataReader*) override {
+  void on_data_available(fdds::DataReader* from) override {
+    if (!callback) return waiters.notify();  // polling: the owner takes
     std::lock_guard<std::mutex> lock(callback_mutex);
-    if (closing || !callback) return;
-    while (take_one(callback_sample, nullptr)) {
+    if (closing) return;
+    while (take_one(from, callback_sample, nullptr)) {
       try {
         callback(callback_sample);
       } catch (const std::exception& e) {
@@ -351,6 +368,7 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
         spdlog::error("Reader<{}>: the sample callback threw a non-standard exception", topic_name);
       }
     }
+    waiters.notify();  // after the callbacks: a waiting owner sees what they did
   }
 };
 
@@ -377,8 +395,7 @@ Reader<T>::Reader(Participant& participant, Callback callback, EndpointOptions o
     impl_->callback_sample.pixels().reserve(msg::MAX_PIXEL_BYTES);
   }
   // The listener is attached at creation so no match and no sample slips past it.
-  fdds::StatusMask mask = fdds::StatusMask::subscription_matched();
-  if (impl_->callback) mask << fdds::StatusMask::data_available();
+  fdds::StatusMask mask = fdds::StatusMask::subscription_matched() << fdds::StatusMask::data_available();
   impl_->reader = impl_->participant->subscriber->create_datareader(topic, qos, impl_.get(), mask);
   if (!impl_->reader)
     throw DdsError("cannot create the reader of " + topic_name + " with profile '" + profile_name +
@@ -401,7 +418,7 @@ Reader<T>::~Reader() {
 template <typename T>
 bool Reader<T>::try_take(T& out, SampleMeta* meta) {
   if (impl_->callback) throw std::logic_error("Reader<" + impl_->topic_name + ">: take in callback mode");
-  return impl_->take_one(out, meta);
+  return impl_->take_one(impl_->reader, out, meta);
 }
 
 template <typename T>
@@ -409,7 +426,7 @@ bool Reader<T>::take(T& out, std::chrono::milliseconds timeout, SampleMeta* meta
   if (impl_->callback) throw std::logic_error("Reader<" + impl_->topic_name + ">: take in callback mode");
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   while (true) {
-    if (impl_->take_one(out, meta)) return true;
+    if (impl_->take_one(impl_->reader, out, meta)) return true;
     const auto left = deadline - std::chrono::steady_clock::now();
     if (left <= std::chrono::nanoseconds::zero()) return false;
     // Wakes on the next unread sample (which may still be rejected: then loop with the time left).
@@ -419,7 +436,12 @@ bool Reader<T>::take(T& out, std::chrono::milliseconds timeout, SampleMeta* meta
 
 template <typename T>
 bool Reader<T>::wait_for_matched(size_t count, std::chrono::milliseconds timeout) const {
-  return poll_matched([this] { return matched(); }, count, timeout);
+  return impl_->waiters.wait_matched([this] { return matched(); }, count, timeout);
+}
+
+template <typename T>
+void Reader<T>::attach(Waiter& waiter) {
+  impl_->waiters.attached.store(&waiter);
 }
 
 template <typename T>

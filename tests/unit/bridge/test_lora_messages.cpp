@@ -4,7 +4,7 @@
 
 #include "../../support/small_vla.h"
 
-#include "ttvla/bridge/lora_messages.h"
+#include "ttvla/bridge/conversions.h"
 #include "ttvla/dds/topics.h"
 #include "ttvla/dds/validate.h"
 #include "ttvla/policy/model.h"

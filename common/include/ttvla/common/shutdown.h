@@ -7,9 +7,15 @@
 //   ttvla::install_shutdown_handlers();
 //   while (!ttvla::shutdown_requested()) { ... }
 //   // or: ttvla::wait_for_shutdown(std::chrono::seconds(1)) in a waiting thread
+//   // or, for a node that runs until stopped:
+//   ttvla::ShutdownWatch watch([&] { node.stop(); });
+//   node.run();
 #pragma once
 
+#include <atomic>
 #include <chrono>
+#include <functional>
+#include <thread>
 
 namespace ttvla {
 
@@ -36,5 +42,19 @@ int shutdown_fd();
 
 // Clears the request so that one process can exercise shutdown more than once (tests only).
 void reset_shutdown_for_testing();
+
+// Runs `on_shutdown` once, on a thread of its own, when shutdown is requested while the watch
+// lives: a service's main stops its node this way, so the node itself knows nothing of signals.
+class ShutdownWatch {
+ public:
+  explicit ShutdownWatch(std::function<void()> on_shutdown);
+  ~ShutdownWatch();  // joins within about 100 ms
+  ShutdownWatch(const ShutdownWatch&) = delete;
+  ShutdownWatch& operator=(const ShutdownWatch&) = delete;
+
+ private:
+  std::atomic<bool> done_{false};
+  std::thread thread_;
+};
 
 }  // namespace ttvla

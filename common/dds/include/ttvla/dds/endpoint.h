@@ -17,6 +17,7 @@
 #include <ttvla/dds/participant.h>
 #include <ttvla/dds/topics.h>
 #include <ttvla/dds/validate.h>
+#include <ttvla/dds/waiter.h>
 
 #include <chrono>
 #include <cstdint>
@@ -84,6 +85,8 @@ class Writer {
   // when it is written (a reader seeing the writer first is not enough).
   bool wait_for_matched(size_t count, std::chrono::milliseconds timeout) const;
   size_t matched() const;
+  // From now on, every match change notifies `waiter` (which must outlive this writer).
+  void attach(Waiter& waiter);
   // The participants whose readers this writer has matched, and a wait for one of them.
   std::vector<GuidPrefix> matched_participants() const;
   bool wait_for_match_with(const GuidPrefix& participant, std::chrono::milliseconds timeout) const;
@@ -123,6 +126,9 @@ class Reader {
 
   bool wait_for_matched(size_t count, std::chrono::milliseconds timeout) const;
   size_t matched() const;
+  // From now on, every arriving sample (polling mode) and match change notifies `waiter`, which
+  // must outlive this reader: a thread serving several endpoints blocks in it (waiter.h).
+  void attach(Waiter& waiter);
   // The participants whose writers this reader has matched.
   std::vector<GuidPrefix> matched_participants() const;
 
@@ -149,10 +155,16 @@ class AnswerWriter {
  public:
   explicit AnswerWriter(Participant& participant) : participant_(participant) {}
 
+  // The writer, once open, notifies `waiter` of its matches (see Writer::attach).
+  void attach(Waiter& waiter) {
+    waiter_ = &waiter;
+    if (writer_) writer_->attach(waiter);
+  }
+
   // Call from the request loop before each take: opens the writer once `requests` has matched.
   template <typename Request>
   void open_once_matched(const Reader<Request>& requests) {
-    if (!writer_ && requests.matched() > 0) writer_ = std::make_unique<Writer<Answer>>(participant_);
+    if (!writer_ && requests.matched() > 0) open();
   }
   bool is_open() const { return writer_ != nullptr; }
 
@@ -161,13 +173,19 @@ class AnswerWriter {
   // waiting up to `timeout` for it to match the requester: a write before that is lost to it,
   // and the requester's own timeout then names the missing answer.
   Writer<Answer>& ready(const GuidPrefix& requester, std::chrono::milliseconds timeout) {
-    if (!writer_) writer_ = std::make_unique<Writer<Answer>>(participant_);
+    if (!writer_) open();
     writer_->wait_for_match_with(requester, timeout);
     return *writer_;
   }
 
  private:
+  void open() {
+    writer_ = std::make_unique<Writer<Answer>>(participant_);
+    if (waiter_) writer_->attach(*waiter_);
+  }
+
   Participant& participant_;
+  Waiter* waiter_ = nullptr;
   std::unique_ptr<Writer<Answer>> writer_;
 };
 
