@@ -338,42 +338,11 @@ void CompactVla::forward(const std::vector<VlaInput>& batch, VlaWorkspace& ws, c
                          Rng& rng) const {
   assert(!batch.empty());
   preprocess(batch, ws);
-  augment(aug, static_cast<int>(batch.size()), rng, ws);
+  // Per sample after the downscale, in batch order (one rng, so a seed fixes the batch's draws).
+  const size_t plane = static_cast<size_t>(config_.image_h) * config_.image_w * 3;
+  for (size_t s = 0; s < batch.size(); ++s)
+    augment_image(ws.image.data() + s * plane, config_.image_w, config_.image_h, aug, rng, ws.augment_scratch);
   forward_preprocessed(batch, ws);
-}
-
-void CompactVla::augment(const Augmentation& aug, int n, Rng& rng, VlaWorkspace& ws) const {
-  const int h = config_.image_h, w = config_.image_w, shift = aug.max_shift_px;
-  const size_t plane = static_cast<size_t>(h) * w * 3;
-  ws.augment_scratch.resize(plane);
-  for (int s = 0; s < n; ++s) {
-    float* img = ws.image.data() + s * plane;
-    if (shift > 0) {
-      // DrQ: pad by replicating the edge, crop back at a random offset = shift with clamping.
-      const int dy = static_cast<int>(rng.below(2 * shift + 1)) - shift;
-      const int dx = static_cast<int>(rng.below(2 * shift + 1)) - shift;
-      std::copy(img, img + plane, ws.augment_scratch.begin());
-      for (int y = 0; y < h; ++y) {
-        const int sy = std::clamp(y + dy, 0, h - 1);
-        for (int x = 0; x < w; ++x) {
-          const int sx = std::clamp(x + dx, 0, w - 1);
-          const float* src = ws.augment_scratch.data() + (static_cast<size_t>(sy) * w + sx) * 3;
-          std::copy(src, src + 3, img + (static_cast<size_t>(y) * w + x) * 3);
-        }
-      }
-    }
-    if (aug.contrast == 0.0f && aug.channel_gain == 0.0f && aug.brightness == 0.0f) continue;
-    // Colour jitter: contrast about the sample's mean, per-channel gain, brightness offset.
-    const float contrast = static_cast<float>(rng.uniform(1.0 - aug.contrast, 1.0 + aug.contrast));
-    const float brightness = static_cast<float>(rng.uniform(-aug.brightness, aug.brightness));
-    float gain[3];
-    for (float& g : gain) g = static_cast<float>(rng.uniform(1.0 - aug.channel_gain, 1.0 + aug.channel_gain));
-    double mean = 0.0;
-    for (size_t i = 0; i < plane; ++i) mean += img[i];
-    const float m = static_cast<float>(mean / static_cast<double>(plane));
-    for (size_t i = 0; i < plane; ++i)
-      img[i] = std::clamp(((img[i] - m) * contrast + m) * gain[i % 3] + brightness, -1.0f, 1.0f);
-  }
 }
 
 void CompactVla::forward_preprocessed(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const {

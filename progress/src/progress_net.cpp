@@ -125,32 +125,8 @@ void ProgressNet::preprocess(const std::vector<FrameInput>& batch, TrunkWorkspac
       src = ws.resized.data();
     }
     float* img = ws.image.data() + s * plane;
-    if (!aug) {
-      for (size_t i = 0; i < plane; ++i) img[i] = static_cast<float>(src[i]) * (2.0f / 255.0f) - 1.0f;
-      continue;
-    }
-    // Shift (edge-replicating), then photometric jitter about the sample mean.
-    const int m = aug->max_shift_px;
-    const int dx = m > 0 ? static_cast<int>(rng->below(2 * m + 1)) - m : 0;
-    const int dy = m > 0 ? static_cast<int>(rng->below(2 * m + 1)) - m : 0;
-    for (int y = 0; y < h; ++y) {
-      const int sy = std::clamp(y + dy, 0, h - 1);
-      for (int x = 0; x < w; ++x) {
-        const int sx = std::clamp(x + dx, 0, w - 1);
-        const uint8_t* p = src + (static_cast<size_t>(sy) * w + sx) * 3;
-        float* q = img + (static_cast<size_t>(y) * w + x) * 3;
-        for (int c = 0; c < 3; ++c) q[c] = static_cast<float>(p[c]) * (2.0f / 255.0f) - 1.0f;
-      }
-    }
-    const float contrast = static_cast<float>(rng->uniform(1.0 - aug->contrast, 1.0 + aug->contrast));
-    float gain[3];
-    for (float& g : gain) g = static_cast<float>(rng->uniform(1.0 - aug->channel_gain, 1.0 + aug->channel_gain));
-    const float brightness = static_cast<float>(rng->uniform(-aug->brightness, aug->brightness));
-    double sum = 0;
-    for (size_t i = 0; i < plane; ++i) sum += img[i];
-    const float mean = static_cast<float>(sum / static_cast<double>(plane));
-    for (size_t i = 0; i < plane; ++i)
-      img[i] = std::clamp(((img[i] - mean) * contrast + mean) * gain[i % 3] + brightness, -1.0f, 1.0f);
+    for (size_t i = 0; i < plane; ++i) img[i] = static_cast<float>(src[i]) * (2.0f / 255.0f) - 1.0f;
+    if (aug) policy::augment_image(img, w, h, *aug, *rng, ws.shifted);
   }
 }
 

@@ -131,6 +131,29 @@ TEST(ProgressEstimator, RejectsBadFramesAndKeepsItsEpisode) {
   EXPECT_GE(p0, 0.0f);
 }
 
+// Training's augmentation is the policy's (policy::augment_image): each sample of a batch in
+// turn, with its draws from the one rng, on the frame scaled to [-1, 1].
+TEST(ProgressNet, TheTrunkAugmentsEachSampleAsThePolicyDoes) {
+  Rng rng(13);
+  ProgressNet net = make_net(rng);
+  const std::vector<int32_t> tokens = net.tokenizer.encode("stack the cups");
+  const auto a = random_frame(32, 24, rng), b = random_frame(32, 24, rng);
+  const std::vector<FrameInput> batch = {{a.data(), 32, 24, &tokens}, {b.data(), 32, 24, &tokens}};
+  TrunkWorkspace plain, augmented;
+  net.trunk(batch, plain);
+  const ProgressAugmentation aug;  // the defaults: shift and every jitter
+  Rng train_rng(21), expected_rng(21);
+  net.trunk(batch, augmented, &aug, &train_rng);
+  Matrix expected = plain.image;
+  std::vector<float> scratch;
+  const size_t plane = 32 * 24 * 3;
+  for (size_t s = 0; s < batch.size(); ++s)
+    policy::augment_image(expected.data() + s * plane, 32, 24, aug, expected_rng, scratch);
+  EXPECT_EQ(augmented.image, expected);
+  EXPECT_NE(augmented.image, plain.image);
+  EXPECT_EQ(train_rng.next_u32(), expected_rng.next_u32()) << "the same draws";
+}
+
 TEST(ProgressNet, WeightsRoundTripAndAreValidated) {
   Rng rng(10);
   ProgressNet net = make_net(rng);

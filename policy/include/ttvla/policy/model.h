@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "ttvla/policy/augmentation.h"
 #include "ttvla/policy/layers.h"
 #include "ttvla/policy/safetensors.h"
 #include "ttvla/policy/tokenizer.h"
@@ -46,15 +47,6 @@ std::vector<std::string> parse_layer_list(const std::string& csv);
 struct LoraTargets {
   std::vector<std::string> layers = {"fc1", "fc2", "head"};
   LoraConfig config;  // r = 32, alpha = 16
-};
-
-// Training-time image augmentation, applied per sample after the downscale (never at inference):
-// DrQ random shift (edge-replicating), then colour jitter. The image is in [-1, 1] and clamped.
-struct Augmentation {
-  int max_shift_px = 4;        // shift ~ U{-max, ..., max} per axis, in downscaled pixels
-  float contrast = 0.2f;       // scale about the sample mean ~ U(1 - c, 1 + c)
-  float channel_gain = 0.05f;  // per-channel gain ~ U(1 - g, 1 + g)
-  float brightness = 0.1f;     // offset ~ U(-b, b)
 };
 
 // One observation of a batch. The pointers must stay valid during forward.
@@ -193,7 +185,6 @@ class CompactVla {
   void box_downscale(const std::vector<VlaInput>& batch, int factor, VlaWorkspace& ws) const;
   void forward_mlp(VlaWorkspace& ws) const;
   void forward_preprocessed(const std::vector<VlaInput>& batch, VlaWorkspace& ws) const;
-  void augment(const Augmentation& aug, int n, Rng& rng, VlaWorkspace& ws) const;
   CompactVlaConfig config_;
 };
 

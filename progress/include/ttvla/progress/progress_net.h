@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "ttvla/policy/augmentation.h"
 #include "ttvla/policy/layers.h"
 #include "ttvla/policy/safetensors.h"
 #include "ttvla/policy/tokenizer.h"
@@ -46,14 +47,9 @@ struct ProgressNetConfig {
   static ProgressNetConfig from_json(const std::string& json, const std::string& source);
 };
 
-// Per-sample image augmentation of training (never at inference): a random shift of up to
-// max_shift_px (edge-replicating), then contrast, per-channel gain and brightness jitter.
-struct ProgressAugmentation {
-  int max_shift_px = 4;
-  float contrast = 0.2f;
-  float channel_gain = 0.05f;
-  float brightness = 0.1f;
-};
+// Per-sample image augmentation of training (never at inference): the policy's own
+// (ttvla/policy/augmentation.h), its settings and its draws.
+using ProgressAugmentation = policy::Augmentation;
 
 // One frame of a batch; the pointers must stay valid during the call.
 struct FrameInput {
