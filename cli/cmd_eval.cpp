@@ -125,54 +125,22 @@ orchestrator::ShardPlan shard_plan(const EvalOptions& o, int shards) {
 }
 
 // The command's options as `ttvla eval` arguments for the workers of --workers, from the parse
-// itself (so an option is defined once, in add_eval_options): each option given on the command
-// line with its values, every other one with its default (`ttvla up`'s own defaults reach its
-// workers too), flags only when given; not those the caller sets per worker.
+// itself (parsed_options, so an option is defined once, in add_eval_options): each option given
+// on the command line with its values, every other one with its default (`ttvla up`'s own
+// defaults reach its workers too), flags only when on; not those the caller sets per worker.
 std::vector<std::string> worker_args(const CLI::App& command) {
-  static const std::set<std::string> per_worker = {"--out", "--domain", "--workers", "--shard", "--help"};
+  static const std::set<std::string> per_worker = {"out", "domain", "workers", "shard"};
   std::vector<std::string> args = {"eval"};
-  for (const CLI::Option* option : command.get_options()) {
-    const std::string name = option->get_name();
-    if (name.rfind("--", 0) != 0 || per_worker.count(name) > 0) continue;
-    if (option->get_expected_min() == 0) {  // a flag
-      if (option->count() > 0) args.push_back(name);
+  for (const ParsedOption& option : parsed_options(command)) {
+    if (per_worker.count(option.name) > 0) continue;
+    if (option.flag) {
+      if (option.values.front() == "true") args.push_back("--" + option.name);
       continue;
     }
-    const std::vector<std::string> values =
-        option->count() > 0 ? option->results() : std::vector<std::string>{option->get_default_str()};
-    for (const auto& value : values)
-      if (!value.empty()) args.insert(args.end(), {name, value});
+    for (const auto& value : option.values)
+      if (!value.empty()) args.insert(args.end(), {"--" + option.name, value});
   }
   return args;
-}
-
-nlohmann::json report_header(const EvalOptions& o) {
-  nlohmann::json j = {{"suite", o.suite},   {"policy", o.policy}, {"trials", o.trials},
-                      {"seed", o.seed},     {"mode", o.mode},     {"horizon_steps", o.horizon_steps},
-                      {"arms", o.arms}};
-  if (o.policy == "openpi") {
-    j["server"] = o.server;
-    j["mapping"] = o.mapping.empty() ? "openpi LIBERO (the bridge's defaults)" : o.mapping;
-  }
-  if (o.policy == "vla" || o.policy == "external") j["weights"] = o.weights;  // the policy's and the learner's
-  if (o.policy == "vla") {
-    j["temperature"] = o.temperature;
-    j["greedy"] = o.greedy;
-  }
-  if (o.policy != "expert") {
-    j["estimator"] = o.estimator;
-    if (o.estimator == "learned") j["progress_weights"] = o.progress_weights;
-    j["update_interval"] = o.update_interval;
-    j["lr"] = o.lr;
-    j["epochs"] = o.epochs;
-    j["continual"] = o.continual;
-    j["advantage"] = o.advantage;
-    if (o.arms.find("deploy") != std::string::npos) {
-      const auto args = o.deploy.learner_args();
-      for (size_t i = 0; i + 1 < args.size(); i += 2) j["deploy"][args[i].substr(2)] = args[i + 1];
-    }
-  }
-  return j;
 }
 
 void print_table(const std::vector<std::string>& tasks, const std::vector<std::string>& arms,
@@ -192,13 +160,14 @@ void print_table(const std::vector<std::string>& tasks, const std::vector<std::s
   }
 }
 
-// results.json, .csv, .md and plots of `records` in o.out, and the table on stdout.
-void finish_report(const EvalOptions& o, const sim::TaskSuite& suite, const std::vector<std::string>& tasks,
-                   const std::vector<std::string>& arms, const std::vector<EpisodeRecord>& records) {
+// results.json (under `header`), .csv, .md and plots of `records` in o.out, and the table on stdout.
+void finish_report(const EvalOptions& o, const nlohmann::json& header, const sim::TaskSuite& suite,
+                   const std::vector<std::string>& tasks, const std::vector<std::string>& arms,
+                   const std::vector<EpisodeRecord>& records) {
   TaskGroups groups;
   for (const char* group : {"execution", "vision", "semantics", "training", "control"})
     groups.emplace_back(group, suite.resolve_suite(group));
-  write_eval_report(o.out, report_header(o), tasks, arms, records, groups, o.update_interval);
+  write_eval_report(o.out, header, tasks, arms, records, groups, o.update_interval);
   print_table(tasks, arms, records);
   std::printf("\nwrote %s/results.json (%zu episodes), results.csv, results.md (Table 1 layout) and plots\n",
               o.out.c_str(), records.size());
@@ -215,7 +184,7 @@ int run_domain(const EvalOptions& o, uint32_t count, dds::DomainLease& lease) {
 bool learns(const std::string& arm) { return arm == "ttvla" || arm == "deploy"; }
 
 // One worker group: the run's services, its ledger, and every (arm, task, trial) of its shard.
-void run_eval(const EvalOptions& o) {
+void run_eval(const EvalOptions& o, const nlohmann::json& header) {
   using orchestrator::Supervisor;
   if (o.trials <= 0) throw std::invalid_argument("--trials must be > 0");
   if (o.out.empty()) throw std::invalid_argument("--out is required");
@@ -451,12 +420,12 @@ void run_eval(const EvalOptions& o) {
       }
     services.end_arm();
   }
-  finish_report(o, suite, tasks, arms, ledger.records());
+  finish_report(o, header, suite, tasks, arms, ledger.records());
 }
 
 // --workers N: N `ttvla eval` processes, each with its own services on a DDS domain of its own
 // and an N-th of the episodes (OUT/workers/<i>), merged into OUT when all are done.
-void run_eval_workers(const EvalOptions& o, const CLI::App& command) {
+void run_eval_workers(const EvalOptions& o, const CLI::App& command, const nlohmann::json& header) {
   if (o.services != "local") throw std::invalid_argument("--workers starts its own services: it needs --services local");
   const std::vector<std::string> arms = split(o.arms, ',');
   const sim::TaskSuite suite = sim::TaskSuite::load(o.files.tasks);
@@ -498,7 +467,7 @@ void run_eval_workers(const EvalOptions& o, const CLI::App& command) {
     if (w->exit_code() != 0)
       throw std::runtime_error("a worker failed: " + orchestrator::describe_exit(*w) +
                                "; its finished episodes are kept: run again with --resume");
-  finish_report(o, suite, tasks, arms, orchestrator::merge_worker_records(worker_logs, merged_path));
+  finish_report(o, header, suite, tasks, arms, orchestrator::merge_worker_records(worker_logs, merged_path));
 }
 
 void add_eval_options(CLI::App* cmd, EvalOptions& o) {
@@ -556,7 +525,7 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
   cmd->add_option("--horizon", o.horizon_steps, "steps per episode")->capture_default_str()->check(CLI::Range(1, 1000));
   cmd->add_option("--episode-timeout", o.episode_timeout_s, "seconds before an episode is given up")->capture_default_str();
   cmd->add_flag("--resume", o.resume, "continue the run in --out: skip the episodes already in episodes.jsonl");
-  cmd->add_option("--domain", o.domain, "DDS domain id (default: $TTVLA_DOMAIN, else one per run)");
+  cmd->add_option("--domain", o.domain, "DDS domain id (-1: $TTVLA_DOMAIN, else one per run)")->capture_default_str();
   cmd->add_option("--restarts", o.restarts, "times each local service is restarted after it died")
       ->capture_default_str()->check(CLI::Range(0, 100));
   cmd->add_option("--retries", o.retries, "times an episode that a dead service disrupted is run again")
@@ -593,10 +562,13 @@ void add_eval_options(CLI::App* cmd, EvalOptions& o) {
 // The eval and up commands: one worker group here, or --workers N of them as child processes.
 void run_eval_command(const EvalOptions& o, const CLI::App& command) {
   install_shutdown_handlers();
+  // results.json's header before anything runs: an option it cannot record fails the command now,
+  // not after the episodes.
+  const nlohmann::json header = report_header(command);
   if (o.workers > 1)
-    run_eval_workers(o, command);
+    run_eval_workers(o, command, header);
   else
-    run_eval(o);
+    run_eval(o, header);
 }
 
 void add_eval_command(CLI::App& app) {

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cstdio>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "ttvla/common/stats.h"
@@ -24,6 +25,37 @@ struct CellFiles {
     cmd->add_option("--tasks", tasks, "task suite (YAML)")->capture_default_str();
   }
 };
+
+// An option of a parsed command as the parse left it: what a command passes on or records of
+// its own options (`ttvla eval`'s workers' arguments, results.json's header) comes from here, so
+// that an option is defined once, where it is added. `values` are those given on the command
+// line, else its default (its variable's value when it was added, where the option captured it:
+// capture_default_str), else none. A flag's one value is "true" when it was given on, else
+// "false": CLI11 keeps no default of a flag, so a command's flags must default to off.
+struct ParsedOption {
+  const CLI::Option* option;
+  std::string name;  // the long name without its dashes: "horizon", "deploy-lr"
+  bool flag;         // takes no value
+  std::vector<std::string> values;
+};
+
+// Every long option of `command` but --help, in the order they were added.
+inline std::vector<ParsedOption> parsed_options(const CLI::App& command) {
+  std::vector<ParsedOption> options;
+  for (const CLI::Option* option : command.get_options()) {
+    const std::string name = option->get_name();
+    if (name.rfind("--", 0) != 0 || name == "--help") continue;
+    ParsedOption parsed{option, name.substr(2), option->get_expected_min() == 0, {}};
+    if (parsed.flag)
+      parsed.values = {option->count() > 0 && option->as<bool>() ? "true" : "false"};
+    else if (option->count() > 0)
+      parsed.values = option->results();
+    else if (!option->get_default_str().empty())
+      parsed.values = {option->get_default_str()};
+    options.push_back(std::move(parsed));
+  }
+  return options;
+}
 
 void add_render_command(CLI::App& app);
 void add_collect_command(CLI::App& app);

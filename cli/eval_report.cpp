@@ -9,11 +9,27 @@
 #include <map>
 #include <stdexcept>
 
+#include "commands.h"
 #include "plot.h"
 #include "ttvla/common/stats.h"
 
 namespace ttvla::cli {
 namespace {
+
+// One value of an option as JSON of the option's type (CLI11's type name: INT, UINT, FLOAT,
+// BOOLEAN, else text), read by CLI11's own conversion, the one that set the option's variable.
+nlohmann::json option_value(const ParsedOption& option, const std::string& type, const std::string& text) {
+  auto read = [&](auto value) -> nlohmann::json {
+    if (!CLI::detail::lexical_cast(text, value))
+      throw std::logic_error("--" + option.name + ": '" + text + "' is not a " + type);
+    return value;
+  };
+  if (type == "INT") return read(int64_t{});
+  if (type == "UINT") return read(uint64_t{});
+  if (type == "FLOAT") return read(double{});
+  if (type == "BOOLEAN") return read(bool{});
+  return text;
+}
 
 struct ArmStats {
   int episodes = 0, successes = 0;
@@ -106,6 +122,29 @@ std::string percent(double v) {
 
 }  // namespace
 
+nlohmann::json report_header(const CLI::App& command) {
+  nlohmann::json options = nlohmann::json::object();
+  for (const ParsedOption& option : parsed_options(command)) {
+    if (option.flag) {
+      options[option.name] = option.values.front() == "true";
+      continue;
+    }
+    const std::string type_name = option.option->get_type_name();
+    const std::string type = type_name.substr(0, type_name.find(':'));  // without its checks' descriptions
+    const bool number = type == "INT" || type == "UINT" || type == "FLOAT";
+    if (option.values.empty()) {
+      if (number)
+        throw std::logic_error("--" + option.name + ": a number option with no value given and no default on record");
+      options[option.name] = "";
+    } else if (option.values.size() == 1) {
+      options[option.name] = option_value(option, type, option.values.front());
+    } else {
+      for (const auto& value : option.values) options[option.name].push_back(option_value(option, type, value));
+    }
+  }
+  return {{"options", options}};
+}
+
 void write_eval_report(const std::string& dir, const nlohmann::json& header, const std::vector<std::string>& tasks,
                        const std::vector<std::string>& arms, const std::vector<EpisodeRecord>& records,
                        const TaskGroups& groups, int update_interval) {
@@ -120,8 +159,9 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
       s.final_kl[r.seed] = r.updates.back()["shift"].value("kl_to_base", 0.0);
     not_finished += !r.finished;
   }
+  const nlohmann::json& options = header.at("options");
   nlohmann::json j = header;
-  j["format"] = "ttvla-results/1";
+  j["format"] = "ttvla-results/2";  // 2: the options under "options", each keyed by its own name
   j["tasks"] = nlohmann::json::array();
   std::ofstream csv(dir + "/results.csv");
   csv << "task,arm,episodes,successes,success_rate,ci95_low,ci95_high\n";
@@ -133,7 +173,7 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
       const auto [lo, hi] = stats::wilson_interval(s.successes, s.episodes);
       std::vector<uint64_t> seeds;
       for (const auto& [seed, ok] : s.by_seed) seeds.push_back(seed);
-      j["tasks"].push_back({{"task", task}, {"arm", arm}, {"policy", header.value("policy", "")},
+      j["tasks"].push_back({{"task", task}, {"arm", arm}, {"policy", options.value("policy", "")},
                             {"episodes", s.episodes}, {"successes", s.successes}, {"success_rate", s.rate()},
                             {"ci95", {lo, hi}}, {"seeds", seeds}});
       csv << task << "," << arm << "," << s.episodes << "," << s.successes << "," << s.rate() << "," << lo << ","
@@ -180,8 +220,8 @@ void write_eval_report(const std::string& dir, const nlohmann::json& header, con
 
   // results.md: Table 1's layout, one column per task, groups with their averages.
   std::ofstream md(dir + "/results.md");
-  md << "# " << header.value("suite", "") << ": success rate (%), " << header.value("trials", 0)
-     << " paired trials per task, seeds from " << header.value("seed", 0) << "\n\n";
+  md << "# " << options.value("suite", "") << ": success rate (%), " << options.value("trials", 0)
+     << " paired trials per task, seeds from " << options.value("seed", uint64_t{0}) << "\n\n";
   for (const auto& [group, group_tasks] : groups) {
     std::vector<std::string> present;
     for (const auto& t : group_tasks)

@@ -43,6 +43,16 @@ if(TARGET ttvla_dds)
   endif()
 endif()
 
+# The `ttvla` command's eval options and results.json's header (report_header), built from the
+# command's own sources: no library holds them.
+if(TARGET ttvla)
+  ttvla_add_test_folder(unit/cli unit ttvla_orchestrator ttvla_dds ttvla_sim ttvla_learner ttvla_policy ttvla_common
+                        CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs opencv_imgproc)
+  target_sources(ttvla_tests_unit_cli PRIVATE ${CMAKE_SOURCE_DIR}/cli/cmd_eval.cpp ${CMAKE_SOURCE_DIR}/cli/eval_report.cpp
+                                              ${CMAKE_SOURCE_DIR}/cli/plot.cpp ${CMAKE_SOURCE_DIR}/cli/process.cpp)
+  target_include_directories(ttvla_tests_unit_cli PRIVATE ${CMAKE_SOURCE_DIR}/cli)
+endif()
+
 # The deployment files, checked without docker (docker does not run on the CI machines).
 add_test(NAME Deploy.ComposeFileValidatesAndRunsBuiltPrograms
          COMMAND python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy/check_compose.py ${CMAKE_SOURCE_DIR} ${CMAKE_BINARY_DIR})
