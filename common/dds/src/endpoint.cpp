@@ -19,6 +19,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <deque>
 #include <new>
 #include <stdexcept>
 #include <type_traits>
@@ -95,12 +96,6 @@ fdds::TypeSupport make_type_support() {
 }
 
 std::string or_default(const std::string& value, const char* fallback) { return value.empty() ? fallback : value; }
-
-eprosima::fastrtps::Duration_t to_duration(std::chrono::nanoseconds d) {
-  if (d.count() <= 0) return eprosima::fastrtps::Duration_t(0, 0);
-  return eprosima::fastrtps::Duration_t(static_cast<int32_t>(d.count() / 1000000000),
-                                        static_cast<uint32_t>(d.count() % 1000000000));
-}
 
 int64_t to_ns(const eprosima::fastrtps::rtps::Time_t& t) { return static_cast<int64_t>(t.to_ns()); }
 
@@ -314,10 +309,68 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
   std::mutex take_mutex;  // guards `scratch` (deserialisation target) and the take itself
   T scratch;
   T callback_sample;
-  std::mutex callback_mutex;  // held while the callback runs; taken by the destructor
+  std::mutex callback_mutex;  // held while the listener takes or calls back; taken by the destructor
   bool closing = false;
 
+  // Polling mode: the listener takes each sample as it arrives, validates it and queues the
+  // valid ones here. Invalid samples (a flood of them) then never sit in the DDS history, where
+  // they would push valid ones out while the owner is busy. Bounded like the history it stands
+  // for (the QoS's KEEP_LAST depth): beyond it the oldest is dropped and counted in lost().
+  // Entries circulate between the queue and `spare`, so a warm reader allocates nothing.
+  struct Queued {
+    T sample;
+    SampleMeta meta;
+  };
+  std::mutex queue_mutex;
+  std::deque<std::unique_ptr<Queued>> queue;
+  std::vector<std::unique_ptr<Queued>> spare;
+  size_t capacity = 1;
+  std::atomic<uint64_t> dropped{0};
+
   explicit Impl(std::string where) : rejects(std::move(where)) {}
+
+  std::unique_ptr<Queued> spare_entry() {
+    std::lock_guard<std::mutex> lock(queue_mutex);
+    if (spare.empty()) {
+      auto entry = std::make_unique<Queued>();
+      if constexpr (std::is_same_v<T, msg::Observation>) entry->sample.pixels().reserve(msg::MAX_PIXEL_BYTES);
+      return entry;
+    }
+    auto entry = std::move(spare.back());
+    spare.pop_back();
+    return entry;
+  }
+
+  // Moves every sample DDS holds into the queue (the caller holds callback_mutex).
+  void drain(fdds::DataReader* from) {
+    while (true) {
+      std::unique_ptr<Queued> entry = spare_entry();
+      const bool taken = take_one(from, entry->sample, &entry->meta);
+      std::lock_guard<std::mutex> lock(queue_mutex);
+      if (!taken) {
+        spare.push_back(std::move(entry));
+        return;
+      }
+      queue.push_back(std::move(entry));
+      if (queue.size() > capacity) {
+        spare.push_back(std::move(queue.front()));
+        queue.pop_front();
+        ++dropped;
+      }
+    }
+  }
+
+  // The oldest queued sample into `out`; false when none is queued.
+  bool pop(T& out, SampleMeta* meta) {
+    std::lock_guard<std::mutex> lock(queue_mutex);
+    if (queue.empty()) return false;
+    std::unique_ptr<Queued> entry = std::move(queue.front());
+    queue.pop_front();
+    std::swap(out, entry->sample);
+    if (meta) *meta = entry->meta;
+    spare.push_back(std::move(entry));
+    return true;
+  }
 
   // Takes the next valid sample of `from` into `out` (swap with the scratch, so buffers are
   // reused). The listener passes the DataReader it is given: it can run before
@@ -345,7 +398,6 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
         eprosima::fastrtps::rtps::iHandle2GUID(writer, info.publication_handle);
         meta->writer_participant = to_guid_prefix(writer.guidPrefix);
       }
-      ++received;
       return true;
     }
   }
@@ -356,19 +408,25 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
   }
 
   void on_data_available(fdds::DataReader* from) override {
-    if (!callback) return waiters.notify();  // polling: the owner takes
-    std::lock_guard<std::mutex> lock(callback_mutex);
-    if (closing) return;
-    while (take_one(from, callback_sample, nullptr)) {
-      try {
-        callback(callback_sample);
-      } catch (const std::exception& e) {
-        spdlog::error("Reader<{}>: the sample callback threw: {}", topic_name, e.what());
-      } catch (...) {
-        spdlog::error("Reader<{}>: the sample callback threw a non-standard exception", topic_name);
+    {
+      std::lock_guard<std::mutex> lock(callback_mutex);
+      if (closing) return;
+      if (!callback) {
+        drain(from);
+      } else {
+        while (take_one(from, callback_sample, nullptr)) {
+          ++received;
+          try {
+            callback(callback_sample);
+          } catch (const std::exception& e) {
+            spdlog::error("Reader<{}>: the sample callback threw: {}", topic_name, e.what());
+          } catch (...) {
+            spdlog::error("Reader<{}>: the sample callback threw a non-standard exception", topic_name);
+          }
+        }
       }
     }
-    waiters.notify();  // after the callbacks: a waiting owner sees what they did
+    waiters.notify();  // after the take or the callbacks: a waiting owner sees what they did
   }
 };
 
@@ -390,6 +448,8 @@ Reader<T>::Reader(Participant& participant, Callback callback, EndpointOptions o
   if (impl_->participant->subscriber->get_datareader_qos_from_profile(profile_name, qos) != ReturnCode_t::RETCODE_OK)
     throw DdsError("data_reader profile '" + profile_name + "' (topic " + topic_name + ") not found in the profiles file");
   if (!options.data_sharing || !type->is_bounded()) qos.data_sharing().off();
+  impl_->capacity = static_cast<size_t>(std::max<int32_t>(
+      1, qos.history().kind == fdds::KEEP_LAST_HISTORY_QOS ? qos.history().depth : qos.resource_limits().max_samples));
   if constexpr (std::is_same_v<T, msg::Observation>) {
     impl_->scratch.pixels().reserve(msg::MAX_PIXEL_BYTES);
     impl_->callback_sample.pixels().reserve(msg::MAX_PIXEL_BYTES);
@@ -418,7 +478,16 @@ Reader<T>::~Reader() {
 template <typename T>
 bool Reader<T>::try_take(T& out, SampleMeta* meta) {
   if (impl_->callback) throw std::logic_error("Reader<" + impl_->topic_name + ">: take in callback mode");
-  return impl_->take_one(impl_->reader, out, meta);
+  if (!impl_->pop(out, meta)) {
+    // Nothing queued: take what DDS holds here too, should a notification not have come.
+    {
+      std::lock_guard<std::mutex> lock(impl_->callback_mutex);
+      impl_->drain(impl_->reader);
+    }
+    if (!impl_->pop(out, meta)) return false;
+  }
+  ++impl_->received;
+  return true;
 }
 
 template <typename T>
@@ -426,11 +495,12 @@ bool Reader<T>::take(T& out, std::chrono::milliseconds timeout, SampleMeta* meta
   if (impl_->callback) throw std::logic_error("Reader<" + impl_->topic_name + ">: take in callback mode");
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   while (true) {
-    if (impl_->take_one(impl_->reader, out, meta)) return true;
-    const auto left = deadline - std::chrono::steady_clock::now();
-    if (left <= std::chrono::nanoseconds::zero()) return false;
-    // Wakes on the next unread sample (which may still be rejected: then loop with the time left).
-    impl_->reader->wait_for_unread_message(to_duration(left));
+    const uint64_t seen = impl_->waiters.own.count();
+    if (try_take(out, meta)) return true;
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - std::chrono::steady_clock::now());
+    if (left.count() <= 0) return false;
+    // Wakes when the listener queued a sample (or a match changed).
+    impl_->waiters.own.wait(seen, left);
   }
 }
 
@@ -463,8 +533,9 @@ uint64_t Reader<T>::received() const {
 template <typename T>
 uint64_t Reader<T>::lost() const {
   fdds::SampleLostStatus status;
-  if (impl_->reader->get_sample_lost_status(status) != ReturnCode_t::RETCODE_OK) return 0;
-  return static_cast<uint64_t>(std::max(0, status.total_count));
+  const uint64_t dropped = impl_->dropped.load();  // beyond the polling queue's depth
+  if (impl_->reader->get_sample_lost_status(status) != ReturnCode_t::RETCODE_OK) return dropped;
+  return static_cast<uint64_t>(std::max(0, status.total_count)) + dropped;
 }
 template <typename T>
 uint64_t Reader<T>::reject_count() const {

@@ -109,7 +109,9 @@ class Reader {
  public:
   using Callback = std::function<void(const T&)>;
 
-  // Polling mode: take() / try_take().
+  // Polling mode: take() / try_take(). The listener takes every sample as it arrives, validates
+  // it and queues the valid ones (as many as the QoS history depth), so invalid samples never
+  // crowd valid ones out of the DDS history while the owner is busy.
   explicit Reader(Participant& participant, EndpointOptions options = {});
   // Callback mode: `callback` runs on a DDS thread for each valid sample (keep it short; an
   // exception it throws is logged and swallowed). take()/try_take() throw std::logic_error.
@@ -133,7 +135,9 @@ class Reader {
   std::vector<GuidPrefix> matched_participants() const;
 
   uint64_t received() const;      // valid samples handed to user code
-  uint64_t lost() const;          // samples DDS reports lost (best effort gaps, overwritten)
+  // Samples DDS reports lost (best effort gaps, overwritten) and, polling, valid samples dropped
+  // beyond the reader's queue (its QoS history depth) while the owner did not take them.
+  uint64_t lost() const;
   uint64_t reject_count() const;  // invalid samples dropped
   std::map<std::string, uint64_t> rejects_by_reason() const;
   const std::string& topic() const;
