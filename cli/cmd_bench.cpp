@@ -43,6 +43,7 @@ struct BenchOptions {
   int episodes = 3;
   int iterations = 200;
   int rounds = 10;
+  int rate = 10000;
   std::string weights = policy::default_model_path();
   std::string progress_weights = policy::default_model_path("progress.safetensors");
   bool secure = false;
@@ -179,16 +180,19 @@ void run_bench_sim(const BenchOptions& o) {
 
 void add_bench_command(CLI::App& app) {
   auto opts = std::make_shared<BenchOptions>();
-  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim, policy, loop, record, bridge)");
+  CLI::App* cmd = app.add_subcommand("bench", "measure speed figures (sim, policy, loop, record, bridge, flood)");
   opts->files.add_options(cmd);
-  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim", "policy", "loop", "record", "bridge"}));
+  cmd->add_option("what", opts->what, "what to measure")->required()->check(CLI::IsMember({"sim", "policy", "loop", "record", "bridge", "flood"}));
   cmd->add_option("--json", opts->json_path, "also write the figures to this JSON file");
   cmd->add_option("--episodes", opts->episodes, "expert episodes per measurement")->capture_default_str();
-  cmd->add_option("--weights", opts->weights, "loop, record: the policy's weights")->capture_default_str();
+  cmd->add_option("--weights", opts->weights, "loop, record, flood: the policy's weights")->capture_default_str();
   cmd->add_option("--progress-weights", opts->progress_weights, "loop: the learned progress estimator's weights")
       ->capture_default_str();
   cmd->add_flag("--secure", opts->secure, "loop: also run the distributed loop with DDS Security");
   cmd->add_option("--iterations", opts->iterations, "policy, bridge: timed iterations per figure")->capture_default_str();
+  cmd->add_option("--rate", opts->rate, "flood: samples per second the flooding participant publishes")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 1000000));
   cmd->add_option("--rounds", opts->rounds, "record: rounds of the loop without and with the recorder")
       ->capture_default_str()
       ->check(CLI::Range(1, 100));
@@ -201,6 +205,8 @@ void add_bench_command(CLI::App& app) {
       run_bench_record(opts->files, opts->json_path, opts->episodes, opts->rounds, opts->weights);
     else if (opts->what == "bridge")
       run_bench_bridge(opts->files, opts->json_path, opts->iterations);
+    else if (opts->what == "flood")
+      run_bench_flood(opts->json_path, opts->episodes, opts->rate, opts->weights);
     else
       run_bench_sim(*opts);
   });

@@ -74,6 +74,7 @@ void run_bench_loop(const CellFiles& files, const std::string& json_path, int ep
 void run_bench_record(const CellFiles& files, const std::string& json_path, int episodes, int rounds,
                       const std::string& weights);
 void run_bench_bridge(const CellFiles& files, const std::string& json_path, int iterations);
+void run_bench_flood(const std::string& json_path, int episodes, int rate, const std::string& weights);
 
 using stats::percentile;  // the project's one rule (common/stats.h)
 

@@ -317,7 +317,10 @@
 
     <!-- ttvla/lora_delta: each sample is a complete adapter, so only the newest matters, and an
          inference service that starts (or restarts) late must get it at once:
-         RELIABLE TRANSIENT_LOCAL KEEP_LAST 1. The type is unbounded (its size follows the
+         RELIABLE TRANSIENT_LOCAL KEEP_LAST 1 on the writer. The reader keeps 8: samples from
+         every writer share its one history, and with depth 1 another participant's adapters (a
+         flood of them, refused on arrival) replaced the learner's before the listener took it
+         (`ttvla bench flood`, docs/RELIABILITY.md). The type is unbounded (its size follows the
          adapter), so data sharing could not carry it anyway; the SHM/UDP transports do, and the
          history reallocates for large adapters. -->
     <data_writer profile_name="lora_delta">
@@ -356,12 +359,12 @@
       <topic>
         <historyQos>
           <kind>KEEP_LAST</kind>
-          <depth>1</depth>
+          <depth>8</depth>
         </historyQos>
         <resourceLimitsQos>
-          <max_samples>1</max_samples>
+          <max_samples>8</max_samples>
           <max_instances>1</max_instances>
-          <max_samples_per_instance>1</max_samples_per_instance>
+          <max_samples_per_instance>8</max_samples_per_instance>
           <allocated_samples>1</allocated_samples>
         </resourceLimitsQos>
       </topic>

@@ -36,6 +36,10 @@ void ChildProcess::spawn(const std::vector<std::string>& extra_env) {
   const bool appending = !log.empty() && !options_.truncate_log;
   log_start_ = appending && std::filesystem::exists(log, ec) ? std::filesystem::file_size(log, ec) : 0;
   started_ = std::chrono::steady_clock::now();
+  // The child would fail to open it and posix_spawn report only ENOENT, as if for the program.
+  if (const auto folder = std::filesystem::path(log).parent_path(); !log.empty() && !folder.empty() &&
+                                                                     !std::filesystem::is_directory(folder, ec))
+    throw std::runtime_error("cannot start " + program_ + ": the folder of its log " + log + " does not exist");
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
   if (!log.empty()) {

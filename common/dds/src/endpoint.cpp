@@ -341,15 +341,16 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
     return entry;
   }
 
-  // Moves every sample DDS holds into the queue (the caller holds callback_mutex).
-  void drain(fdds::DataReader* from) {
-    while (true) {
+  // Moves every valid sample DDS holds into the queue (the caller holds callback_mutex);
+  // returns whether there was one.
+  bool drain(fdds::DataReader* from) {
+    for (bool queued = false;; queued = true) {
       std::unique_ptr<Queued> entry = spare_entry();
       const bool taken = take_one(from, entry->sample, &entry->meta);
       std::lock_guard<std::mutex> lock(queue_mutex);
       if (!taken) {
         spare.push_back(std::move(entry));
-        return;
+        return queued;
       }
       queue.push_back(std::move(entry));
       if (queue.size() > capacity) {
@@ -412,10 +413,13 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
       std::lock_guard<std::mutex> lock(callback_mutex);
       if (closing) return;
       if (!callback) {
-        drain(from);
+        // Rejected samples wake nobody: a flood of them costs the owner nothing.
+        if (!drain(from)) return;
       } else {
+        bool delivered = false;
         while (take_one(from, callback_sample, nullptr)) {
           ++received;
+          delivered = true;
           try {
             callback(callback_sample);
           } catch (const std::exception& e) {
@@ -424,6 +428,7 @@ struct Reader<T>::Impl : public fdds::DataReaderListener {
             spdlog::error("Reader<{}>: the sample callback threw a non-standard exception", topic_name);
           }
         }
+        if (!delivered) return;
       }
     }
     waiters.notify();  // after the take or the callbacks: a waiting owner sees what they did
@@ -448,8 +453,14 @@ Reader<T>::Reader(Participant& participant, Callback callback, EndpointOptions o
   if (impl_->participant->subscriber->get_datareader_qos_from_profile(profile_name, qos) != ReturnCode_t::RETCODE_OK)
     throw DdsError("data_reader profile '" + profile_name + "' (topic " + topic_name + ") not found in the profiles file");
   if (!options.data_sharing || !type->is_bounded()) qos.data_sharing().off();
-  impl_->capacity = static_cast<size_t>(std::max<int32_t>(
-      1, qos.history().kind == fdds::KEEP_LAST_HISTORY_QOS ? qos.history().depth : qos.resource_limits().max_samples));
+  // The queue keeps what the history would, and for the small types at least kMinQueued: a
+  // flood of valid but useless samples (stale progress) must not push the useful ones out while
+  // the owner is busy for tens of milliseconds (an update). Frames and adapters are large.
+  constexpr int32_t kMinQueued = 1024;
+  const int32_t depth = qos.history().kind == fdds::KEEP_LAST_HISTORY_QOS ? qos.history().depth
+                                                                           : qos.resource_limits().max_samples;
+  const bool large = std::is_same_v<T, msg::Observation> || std::is_same_v<T, msg::LoraDelta>;
+  impl_->capacity = static_cast<size_t>(std::max<int32_t>(large ? 1 : kMinQueued, depth));
   if constexpr (std::is_same_v<T, msg::Observation>) {
     impl_->scratch.pixels().reserve(msg::MAX_PIXEL_BYTES);
     impl_->callback_sample.pixels().reserve(msg::MAX_PIXEL_BYTES);
@@ -478,14 +489,9 @@ Reader<T>::~Reader() {
 template <typename T>
 bool Reader<T>::try_take(T& out, SampleMeta* meta) {
   if (impl_->callback) throw std::logic_error("Reader<" + impl_->topic_name + ">: take in callback mode");
-  if (!impl_->pop(out, meta)) {
-    // Nothing queued: take what DDS holds here too, should a notification not have come.
-    {
-      std::lock_guard<std::mutex> lock(impl_->callback_mutex);
-      impl_->drain(impl_->reader);
-    }
-    if (!impl_->pop(out, meta)) return false;
-  }
+  // Only the listener takes from DDS: it runs with the DataReader's own lock held, so a take
+  // here under our locks could deadlock against it.
+  if (!impl_->pop(out, meta)) return false;
   ++impl_->received;
   return true;
 }

@@ -110,8 +110,9 @@ class Reader {
   using Callback = std::function<void(const T&)>;
 
   // Polling mode: take() / try_take(). The listener takes every sample as it arrives, validates
-  // it and queues the valid ones (as many as the QoS history depth), so invalid samples never
-  // crowd valid ones out of the DDS history while the owner is busy.
+  // it and queues the valid ones (as many as the QoS history depth; at least 1,024 of a type
+  // other than Observation and LoraDelta), so invalid or useless samples do not crowd useful
+  // ones out while the owner is busy.
   explicit Reader(Participant& participant, EndpointOptions options = {});
   // Callback mode: `callback` runs on a DDS thread for each valid sample (keep it short; an
   // exception it throws is logged and swallowed). take()/try_take() throw std::logic_error.
