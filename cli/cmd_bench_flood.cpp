@@ -115,24 +115,6 @@ class Flood {
   double seconds_ = 0;
 };
 
-// The children of `parent` by name (comm), with their resident memory in KiB.
-std::map<std::string, long> children_rss_kib(pid_t parent) {
-  std::map<std::string, long> out;
-  std::error_code ec;
-  for (const auto& entry : std::filesystem::directory_iterator("/proc", ec)) {
-    std::ifstream status(entry.path() / "status");
-    std::string line, name;
-    long ppid = -1, rss = -1;
-    while (std::getline(status, line)) {
-      if (line.rfind("Name:", 0) == 0) name = line.substr(line.find_first_not_of(" \t", 5));
-      if (line.rfind("PPid:", 0) == 0) ppid = std::stol(line.substr(5));
-      if (line.rfind("VmRSS:", 0) == 0) rss = std::stol(line.substr(6));
-    }
-    if (ppid == parent && rss >= 0 && name.rfind("ttvla-", 0) == 0) out[name] = rss;
-  }
-  return out;
-}
-
 struct ArmRun {
   std::vector<double> episode_s;
   std::map<std::string, std::vector<long>> rss_kib;  // per service, one sample per second
@@ -151,7 +133,7 @@ ArmRun run_arm(const std::string& weights, uint32_t domain, int episodes, const 
   auto next_sample = Clock::now();
   while (eval->running()) {
     if (Clock::now() >= next_sample) {
-      for (const auto& [name, kib] : children_rss_kib(eval->pid())) run.rss_kib[name].push_back(kib);
+      for (const ServiceProcess& p : services_of(eval->pid())) run.rss_kib[p.name].push_back(p.rss_kib);
       next_sample += std::chrono::seconds(1);
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(50));

@@ -63,6 +63,7 @@ void add_eval_command(CLI::App& app);
 void add_bench_command(CLI::App& app);
 void add_up_command(CLI::App& app);
 void add_verify_reference_command(CLI::App& app);
+void add_soak_command(CLI::App& app);
 // record, replay, topic, mcap
 void add_record_commands(CLI::App& app);
 void add_train_command(CLI::App& app, int argc, char** argv);

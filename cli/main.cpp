@@ -49,6 +49,7 @@ int main(int argc, char** argv) {
   ttvla::cli::add_bench_command(app);
   ttvla::cli::add_up_command(app);
   ttvla::cli::add_verify_reference_command(app);
+  ttvla::cli::add_soak_command(app);
   ttvla::cli::add_record_commands(app);
   ttvla::cli::add_train_command(app, argc, argv);
   add_version_command(app);

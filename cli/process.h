@@ -2,6 +2,8 @@
 // one launcher (common/process.h, orchestrator/supervisor.h).
 #pragma once
 
+#include <sys/types.h>
+
 #include <memory>
 #include <string>
 #include <vector>
@@ -15,5 +17,13 @@ using orchestrator::start_service;
 
 // Folder of the ttvla executables: $TTVLA_BIN_DIR, else the folder of the running `ttvla`.
 std::string executable_dir();
+
+// The live children of `parent` whose name (comm) starts with "ttvla-": a run's services.
+struct ServiceProcess {
+  pid_t pid = -1;
+  std::string name;  // e.g. "ttvla-learner"
+  long rss_kib = 0;  // resident memory
+};
+std::vector<ServiceProcess> services_of(pid_t parent);
 
 }  // namespace ttvla::cli
