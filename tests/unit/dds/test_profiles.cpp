@@ -31,7 +31,8 @@ struct Expected {
   const char* profile;
   fdds::ReliabilityQosPolicyKind reliability;
   fdds::DurabilityQosPolicyKind durability;
-  int32_t depth;
+  int32_t depth;             // the reader's KEEP_LAST depth
+  int32_t writer_depth = 0;  // the writer's, where it keeps fewer (0: at least the reader's)
 };
 
 // The contract of topics.h, as the XML must implement it.
@@ -40,7 +41,9 @@ const Expected kTopics[] = {
     {profile::kObservationRealtime, fdds::BEST_EFFORT_RELIABILITY_QOS, fdds::VOLATILE_DURABILITY_QOS, 1},
     {profile::kAction, fdds::RELIABLE_RELIABILITY_QOS, fdds::VOLATILE_DURABILITY_QOS, 32},
     {profile::kProgress, fdds::RELIABLE_RELIABILITY_QOS, fdds::VOLATILE_DURABILITY_QOS, 32},
-    {profile::kLoraDelta, fdds::RELIABLE_RELIABILITY_QOS, fdds::TRANSIENT_LOCAL_DURABILITY_QOS, 1},
+    // Only the newest adapter matters to a late joiner; the reader keeps 8 because every
+    // writer's samples share its one history (a flood's adapters replaced the learner's).
+    {profile::kLoraDelta, fdds::RELIABLE_RELIABILITY_QOS, fdds::TRANSIENT_LOCAL_DURABILITY_QOS, 8, 1},
     {profile::kEpisodeCommand, fdds::RELIABLE_RELIABILITY_QOS, fdds::TRANSIENT_LOCAL_DURABILITY_QOS, 1},
     {profile::kEpisodeStatus, fdds::RELIABLE_RELIABILITY_QOS, fdds::TRANSIENT_LOCAL_DURABILITY_QOS, 32},
     {profile::kSimState, fdds::RELIABLE_RELIABILITY_QOS, fdds::VOLATILE_DURABILITY_QOS, 32},
@@ -99,7 +102,10 @@ TEST_F(Profiles, EveryTopicSetsTheContractQosOnBothSides) {
       EXPECT_EQ(w.qos.m_reliability.kind, fdds::RELIABLE_RELIABILITY_QOS);
     }
     EXPECT_EQ(w.topic.historyQos.kind, fdds::KEEP_LAST_HISTORY_QOS);
-    EXPECT_GE(w.topic.historyQos.depth, e.depth);
+    if (e.writer_depth > 0)
+      EXPECT_EQ(w.topic.historyQos.depth, e.writer_depth);
+    else
+      EXPECT_GE(w.topic.historyQos.depth, e.depth);
     // Preallocation is bounded by the depth (the default of 100 frames would be 92 MB).
     if (w.topic.resourceLimitsQos.max_samples > 0) {
       EXPECT_LE(w.topic.resourceLimitsQos.allocated_samples, w.topic.historyQos.depth);
