@@ -6,7 +6,9 @@
 // rank-1 layer). Figures:
 //   episode_s_quiet, episode_s_flooded   median wall time of an episode (the same seeds)
 //   flooded_per_quiet                    their ratio (bound 2)
-//   adapter_timeouts_flooded             due adapters the inference gave up waiting for (goal 0)
+//   adapter_timeouts_flooded             due adapters the inference gave up waiting for in the
+//                                        recorded episodes (goal 0; _all: warm-ups included, the
+//                                        first five and every 100th, as the inference logs them)
 //   rss_kib                              each service's resident memory during the flood: its
 //                                        first, middle and last sample (flat: nothing grows)
 //   shutdown                             each service's own summary, rejects by reason
@@ -23,6 +25,7 @@
 #include <fstream>
 #include <map>
 #include <regex>
+#include <set>
 #include <thread>
 
 #include "commands.h"
@@ -187,7 +190,16 @@ void run_bench_flood(const std::string& json_path, int episodes, int rate, const
   const std::string inference((std::istreambuf_iterator<char>(inference_log)), {});
   std::smatch m;
   if (std::regex_search(inference, m, std::regex("adapter waits timed out (\\d+)")))
-    j["adapter_timeouts_flooded"] = std::stoll(m[1]);
+    j["adapter_timeouts_flooded_all"] = std::stoll(m[1]);
+  // Those of the recorded episodes: a warm-up episode that fell short was run again, unrecorded.
+  std::set<uint64_t> recorded;
+  std::ifstream records(flooded.out + "/episodes.jsonl");
+  for (std::string line; std::getline(records, line);) recorded.insert(nlohmann::json::parse(line)["episode_id"].get<uint64_t>());
+  const std::regex timeout_line("episode (\\d+) step \\d+: adapter version \\d+ is due but not here");
+  int64_t in_recorded = 0;
+  for (auto it = std::sregex_iterator(inference.begin(), inference.end(), timeout_line); it != std::sregex_iterator(); ++it)
+    in_recorded += recorded.count(std::stoull((*it)[1]));
+  j["adapter_timeouts_flooded"] = in_recorded;
   for (const auto& [name, samples] : flooded.rss_kib)
     j["rss_kib"][name] = {{"first", samples.front()}, {"middle", samples[samples.size() / 2]}, {"last", samples.back()},
                           {"samples", samples.size()}};
