@@ -23,8 +23,8 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
-#include <set>
 #include <thread>
+#include <tuple>
 
 #include "commands.h"
 #include "process.h"
