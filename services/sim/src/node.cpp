@@ -105,7 +105,7 @@ struct SimNode::Impl {
   // whose reader of observations or sim states our writers have matched. Counting the two apart
   // is not enough: a test's or a reward service's reader of observations would stand in for the
   // policy's reader of sim states, and the first state would be written before our writer knew
-  // the policy. Either mode waits for the --observers readers of observations, which would
+  // the policy. Either mode waits for the `observers` readers of observations, which would
   // otherwise miss the first frames (a reader that has matched our writer may not yet be matched
   // by it).
   bool wait_for_readers(bool lockstep) {
@@ -126,9 +126,7 @@ struct SimNode::Impl {
       return (!lockstep || policy_matched()) && observations_.matched() >= static_cast<size_t>(options_.observers);
     };
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(deadline - Clock::now());
-    if (!waiter_.wait_until([&] { return joined() || stopping(); }, left)) return false;
-    if (!joined()) return false;
-    return true;
+    return waiter_.wait_until([&] { return joined() || stopping(); }, left) && joined();
   }
 
   // Lockstep: the action answering (episode, step) into *out, or why none came (the timeout, a
