@@ -1,8 +1,10 @@
 # The TT-VLA loop as containers, one service each (docs/DEPLOY.md). On one host:
-#   docker-compose up -d discovery sim inference reward learner
+#   docker-compose up -d sim inference reward learner
 #   docker-compose run --rm eval          # baseline or TT-VLA episodes, results in ./out
-# Across hosts: run the same file on each host with only that host's services, and point
-# ROS_DISCOVERY_SERVER at the discovery server's address (TTVLA_DISCOVERY_SERVER below).
+# On one host the services talk over loopback and shared memory only. Across hosts run the same
+# file on each host with only that host's services, secured: TTVLA_SECURITY_DIR plus the hosts in
+# TTVLA_PEERS. The services refuse to reach other hosts without security unless TTVLA_INSECURE=1
+# (then a discovery server may find them: `--profile discovery`, TTVLA_DISCOVERY_SERVER).
 #
 # Host networking and host IPC: DDS discovery and UDP need the host's interfaces, and services
 # on one host exchange frames through shared memory (/dev/shm), which must be the host's.
@@ -20,7 +22,11 @@ x-service: &service
     TTVLA_DOMAIN: "${TTVLA_DOMAIN:-7}"
     # ttvla_participant (SHM + UDP) on one host; ttvla_participant_udp across hosts.
     TTVLA_PARTICIPANT_PROFILE: "${TTVLA_PARTICIPANT_PROFILE:-ttvla_participant}"
-    ROS_DISCOVERY_SERVER: "${TTVLA_DISCOVERY_SERVER:-127.0.0.1:11811}"
+    # Other hosts (common/dds/include/ttvla/dds/network.h): their addresses, comma-separated
+    # (secured deployments), or a discovery server's ADDR:PORT (open ones only, TTVLA_INSECURE=1).
+    TTVLA_PEERS: "${TTVLA_PEERS:-}"
+    ROS_DISCOVERY_SERVER: "${TTVLA_DISCOVERY_SERVER:-}"
+    TTVLA_INSECURE: "${TTVLA_INSECURE:-}"
     TTVLA_LOG_LEVEL: "${TTVLA_LOG_LEVEL:-info}"
     # DDS Security: "/opt/ttvla/security" with the files of deploy/security/make-security.sh in
     # TTVLA_SECURITY_FILES (each service takes its own identity); empty: no security.
@@ -33,7 +39,8 @@ x-service: &service
 services:
   discovery:
     <<: *service
-    command: ["fast-discovery-server", "-i", "0", "-l", "${TTVLA_DISCOVERY_LISTEN:-0.0.0.0}", "-p", "11811"]
+    profiles: ["discovery"]
+    command: ["fast-discovery-server", "-i", "0", "-l", "${TTVLA_DISCOVERY_LISTEN:-127.0.0.1}", "-p", "11811"]
 
   sim:
     <<: *service

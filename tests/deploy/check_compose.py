@@ -2,7 +2,7 @@
 """Checks docker-compose.yml without docker: the file validates (`docker-compose config -q`), every
 service runs a program this build has (or Fast DDS's discovery server), the image is built from
 deploy/Dockerfile, and the settings that make DDS work in containers are there (host network and
-IPC, the domain, the discovery server address). Usage: check_compose.py SOURCE_DIR BINARY_DIR"""
+IPC, the domain, the network and security settings, none of them open by default). Usage: check_compose.py SOURCE_DIR BINARY_DIR"""
 import os
 import shutil
 import subprocess
@@ -15,7 +15,7 @@ compose = os.path.join(source, "docker-compose.yml")
 if not shutil.which("docker-compose"):
     sys.exit("docker-compose is not installed: run deploy/install-deps.sh")
 subprocess.run(["docker-compose", "-f", compose, "config", "-q"], check=True)
-config = yaml.safe_load(subprocess.run(["docker-compose", "-f", compose, "--profile", "eval", "config"],
+config = yaml.safe_load(subprocess.run(["docker-compose", "-f", compose, "--profile", "eval", "--profile", "discovery", "config"],
                                        check=True, capture_output=True, text=True).stdout)
 errors = []
 expected = {"discovery", "sim", "inference", "reward", "learner", "eval"}
@@ -28,9 +28,14 @@ for name, service in config["services"].items():
     if service.get("network_mode") != "host" or service.get("ipc") != "host":
         errors.append(f"{name}: needs network_mode host and ipc host (DDS discovery, shared memory)")
     env = service.get("environment", {})
-    for key in ("TTVLA_DOMAIN", "ROS_DISCOVERY_SERVER", "TTVLA_PARTICIPANT_PROFILE"):
+    for key in ("TTVLA_DOMAIN", "ROS_DISCOVERY_SERVER", "TTVLA_PARTICIPANT_PROFILE", "TTVLA_PEERS",
+                "TTVLA_SECURITY_DIR", "TTVLA_INSECURE"):
         if key not in env:
             errors.append(f"{name}: no {key} in its environment")
+    # Unset, every service stays on its host: no other host, and nothing runs open.
+    for key in ("ROS_DISCOVERY_SERVER", "TTVLA_PEERS", "TTVLA_INSECURE"):
+        if env.get(key):
+            errors.append(f"{name}: {key} is '{env[key]}' by default; it must be empty (one host, nothing open)")
     if service["build"]["dockerfile"] != "deploy/Dockerfile":
         errors.append(f"{name}: built from {service['build']['dockerfile']}, not deploy/Dockerfile")
 if not os.path.exists(os.path.join(source, "deploy", "Dockerfile")):

@@ -17,6 +17,7 @@
 #include <string>
 #include <thread>
 
+#include "ttvla/dds/network.h"
 #include "ttvla/dds/participant.h"
 #include "ttvla/dds/topics.h"
 
@@ -32,6 +33,7 @@ class RawWriter {
     auto* factory = fdds::DomainParticipantFactory::get_instance();
     fdds::DomainParticipantQos pqos;
     EXPECT_EQ(factory->get_participant_qos_from_profile(dds::profile::kParticipant, pqos), ReturnCode_t::RETCODE_OK);
+    dds::configure_participant_qos("ttvla-raw-writer", pqos);  // the same network as the services'
     participant_ = factory->create_participant(domain, pqos);
     type_ = fdds::TypeSupport(new PubSubType());
     type_.register_type(participant_);

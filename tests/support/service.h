@@ -60,6 +60,10 @@ class Service {
   }
 
   pid_t pid() const { return process_ ? process_->pid() : -1; }
+  // SIGTERM and reap now (e.g. to read the shutdown summary in its log).
+  void stop() {
+    if (process_) process_->stop();
+  }
 
   std::string log() const { return process_ ? process_->log_since_start() : ""; }
   // What a failed test shows of each of its services: the end of the log, after the service

@@ -2,7 +2,8 @@
 // episode runs with authentication, access control and encryption; a participant whose
 // certificate another CA signed, or that has none, never meets the services; a participant with
 // a valid certificate but without the permission cannot publish adapters or actions, and
-// permissions signed by another CA are refused.
+// permissions signed by another CA are refused; a service told to reach other hosts refuses to
+// start without security unless told to run open.
 #include <gtest/gtest.h>
 
 #include <unistd.h>
@@ -33,8 +34,8 @@ class Security : public ::testing::Test {
   static void TearDownTestSuite() { std::filesystem::remove_all(root_); }
   void SetUp() override { ttvla::testing::isolate_dds("security"); }
   void TearDown() override {
-    unsetenv("TTVLA_SECURITY_DIR");
-    unsetenv("TTVLA_SECURITY_IDENTITY");
+    for (const char* name : {"TTVLA_SECURITY_DIR", "TTVLA_SECURITY_IDENTITY", "TTVLA_PEERS", "TTVLA_INSECURE"})
+      unsetenv(name);
   }
   static void use(const std::string& which, const std::string& identity = "") {
     setenv("TTVLA_SECURITY_DIR", (root_ / which).c_str(), 1);
@@ -127,6 +128,21 @@ TEST_F(Security, PermissionsSignedByAnotherCaAreRefused) {
             0);
   use("forged", "reward");
   EXPECT_THROW(dds::Participant({.name = "ttvla-reward"}), dds::DdsError);
+}
+
+// Across hosts (here TTVLA_PEERS with another host's address) a service will not run open by
+// default: it exits at once naming what reached out and the two ways on. The networked and
+// secured cases themselves are tests/system/test_multi_host.cpp's.
+TEST_F(Security, AServiceToldToReachOtherHostsRefusesToStartWithoutIt) {
+  setenv("TTVLA_PEERS", "192.0.2.77", 1);
+  ttvla::testing::Service refused("ttvla-sim", {}, (root_ / "refused.log").string());
+  EXPECT_EQ(refused.wait_exit(30s), 2) << refused.log();
+  EXPECT_NE(refused.log().find("reaches other hosts (TTVLA_PEERS=192.0.2.77) but DDS Security is off"), std::string::npos)
+      << refused.log();
+  setenv("TTVLA_INSECURE", "1", 1);
+  ttvla::testing::Service open("ttvla-sim", {}, (root_ / "open.log").string());
+  EXPECT_TRUE(open.wait_for_log("ready", 30s)) << open.log();
+  EXPECT_NE(open.log().find("WITHOUT DDS Security (TTVLA_INSECURE=1)"), std::string::npos) << open.log();
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 // Participant: XML profile loading, domain/partition resolution and the DDS entity lifetime.
 #include "participant_impl.h"
+#include "ttvla/dds/network.h"
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
@@ -100,36 +101,6 @@ Participant::Impl::~Impl() {
     spdlog::warn("dds: could not delete participant '{}'", name);
 }
 
-namespace {
-
-// DDS Security (PKI-DH authentication, Access-Permissions, AES-GCM-GMAC) from the files that
-// deploy/security/make-security.sh writes: the identity is $TTVLA_SECURITY_IDENTITY, else the
-// participant's name without its "ttvla-" prefix (ttvla-sim -> sim).
-void enable_security(eprosima::fastdds::dds::DomainParticipantQos& qos, const std::string& dir, const std::string& name) {
-  std::string identity = env_or_empty("TTVLA_SECURITY_IDENTITY");
-  if (identity.empty()) identity = name.rfind("ttvla-", 0) == 0 ? name.substr(6) : name;
-  const std::string folder = std::filesystem::absolute(dir).string();
-  auto file = [&](const std::string& leaf) {
-    const std::string path = folder + "/" + leaf;
-    if (!std::filesystem::exists(path))
-      throw DdsError("TTVLA_SECURITY_DIR=" + dir + ": no " + leaf + " for identity '" + identity +
-                     "' (make the files with deploy/security/make-security.sh, or set TTVLA_SECURITY_IDENTITY)");
-    return "file://" + path;  // Fast DDS wants file:///absolute/path
-  };
-  auto& p = qos.properties().properties();
-  p.emplace_back("dds.sec.auth.plugin", "builtin.PKI-DH");
-  p.emplace_back("dds.sec.auth.builtin.PKI-DH.identity_ca", file("ca.pem"));
-  p.emplace_back("dds.sec.auth.builtin.PKI-DH.identity_certificate", file(identity + ".cert.pem"));
-  p.emplace_back("dds.sec.auth.builtin.PKI-DH.private_key", file(identity + ".key.pem"));
-  p.emplace_back("dds.sec.access.plugin", "builtin.Access-Permissions");
-  p.emplace_back("dds.sec.access.builtin.Access-Permissions.permissions_ca", file("ca.pem"));
-  p.emplace_back("dds.sec.access.builtin.Access-Permissions.governance", file("governance.p7s"));
-  p.emplace_back("dds.sec.access.builtin.Access-Permissions.permissions", file(identity + ".permissions.p7s"));
-  p.emplace_back("dds.sec.crypto.plugin", "builtin.AES-GCM-GMAC");
-}
-
-}  // namespace
-
 Participant::Participant(ParticipantOptions options) : impl_(std::make_shared<Impl>()) {
   load_profiles(options.profiles_file);
   // Deployment picks the transport for every service at once (e.g. UDP only across hosts).
@@ -141,7 +112,7 @@ Participant::Participant(ParticipantOptions options) : impl_(std::make_shared<Im
     throw DdsError("participant profile '" + options.profile + "' not found in " +
                    (options.profiles_file.empty() ? default_profiles_file() : options.profiles_file));
   qos.name(options.name);
-  if (auto dir = env_or_empty("TTVLA_SECURITY_DIR"); !dir.empty()) enable_security(qos, dir, options.name);
+  configure_participant_qos(options.name, qos);
 
   impl_->name = options.name;
   impl_->profile = options.profile;

@@ -2,6 +2,7 @@
 #include "ttvla/dds/raw.h"
 
 #include "participant_impl.h"
+#include "ttvla/dds/network.h"
 
 #include <fastdds/dds/core/status/PublicationMatchedStatus.hpp>
 #include <fastdds/dds/core/status/SubscriptionMatchedStatus.hpp>
@@ -371,6 +372,7 @@ std::vector<DiscoveredEndpoint> discover_endpoints(uint32_t domain_id, std::chro
   if (factory->get_participant_qos_from_profile(participant_profile, qos) != ReturnCode_t::RETCODE_OK)
     throw DdsError("participant profile '" + participant_profile + "' not found in " + default_profiles_file());
   qos.name("ttvla-topic");
+  configure_participant_qos("ttvla-topic", qos);
   DiscoveryListener listener;
   fdds::DomainParticipant* participant = factory->create_participant(domain_id, qos, &listener, fdds::StatusMask::none());
   if (!participant) throw DdsError("cannot join DDS domain " + std::to_string(domain_id));
