@@ -1,7 +1,9 @@
 // `ttvla verify-reference IN.json OUT.json`: solves every problem of a `ttvla-ppo-reference/1`
 // file (tests/data/ppo_lora_reference.json or any file of that format) with the project's
 // learner math and writes the answers under the keys of the file's expected values. Where the
-// input has expected values it also prints the agreement per quantity and fails on a mismatch.
+// input has expected values it also prints the agreement per quantity and a verdict: AGREE, or
+// MISMATCH and exit 1. The rule, normwise so that float32 rounding agrees and errors do not, is
+// learner::compare_reference's (reference.h); scripts/make-ppo-reference.py makes such files.
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
@@ -44,19 +46,23 @@ void run_verify(const VerifyOptions& o) {
   const auto agreements = learner::compare_reference(in, answers, o.rel_tol, o.abs_tol);
   if (agreements.empty()) return;  // the file pins no expected values
   int failed = 0;
-  std::printf("%-30s %7s %12s %12s %9s\n", "quantity", "numbers", "max abs err", "normwise err", "tol used");
+  // scale: what each error is divided by (normwise err), the quantity's largest magnitude or, for
+  // an after-AdamW tensor (marked "step"), its largest step.
+  std::printf("%-30s %7s %12s %14s %12s %9s\n", "quantity", "numbers", "max abs err", "scale", "normwise err",
+              "tol used");
   for (const auto& a : agreements) {
-    std::printf("%-30s %7zu %12.3g %12.3g %9.3f%s\n", a.key.c_str(), a.count, a.max_abs_error, a.max_rel_error,
-                a.max_tolerance_used, a.ok() ? "" : "  MISMATCH");
+    std::printf("%-30s %7zu %12.3g %9.3g%5s %12.3g %9.3f%s\n", a.key.c_str(), a.count, a.max_abs_error, a.scale,
+                a.step ? " step" : "", a.max_rel_error, a.max_tolerance_used, a.ok() ? "" : "  MISMATCH");
     failed += a.ok() ? 0 : 1;
   }
   if (failed > 0) {
-    throw std::runtime_error(std::to_string(failed) + " quantities disagree with the expected values (tolerance " +
-                             std::to_string(o.rel_tol) + " of each quantity's largest magnitude, " +
-                             std::to_string(o.abs_tol) + " absolute)");
+    std::fflush(stdout);  // the table before the error
+    throw std::runtime_error(o.in + ": MISMATCH: " + std::to_string(failed) + " of " +
+                             std::to_string(agreements.size()) + " quantities disagree with the expected values");
   }
-  std::printf("all within %g of each quantity's largest magnitude (%g absolute for tiny values)\n", o.rel_tol,
-              o.abs_tol);
+  std::printf("AGREE: %zu quantities within %g of their largest magnitude (%g absolute for tiny values), "
+              "after-AdamW values within %g of their largest step plus 4 float32 ulps\n",
+              agreements.size(), o.rel_tol, o.abs_tol, o.rel_tol);
 }
 
 }  // namespace
@@ -67,8 +73,12 @@ void add_verify_reference_command(CLI::App& app) {
       "verify-reference", "solve a ttvla-ppo-reference/1 file (PPO + LoRA + AdamW + GAE) and write the answers");
   cmd->add_option("IN", opts->in, "reference problems (JSON)")->required()->check(CLI::ExistingFile);
   cmd->add_option("OUT", opts->out, "answers (JSON, the keys of the expected values)")->required();
-  cmd->add_option("--rel-tol", opts->rel_tol, "tolerance relative to each quantity's largest magnitude (normwise)")->capture_default_str();
-  cmd->add_option("--abs-tol", opts->abs_tol, "absolute tolerance for tiny values")->capture_default_str();
+  cmd->add_option("--rel-tol", opts->rel_tol,
+                  "tolerance relative to each quantity's largest magnitude (normwise; for after-AdamW values, "
+                  "to their largest step)")
+      ->capture_default_str();
+  cmd->add_option("--abs-tol", opts->abs_tol, "absolute tolerance for tiny values (after-AdamW values: 4 float32 ulps)")
+      ->capture_default_str();
   cmd->callback([opts] { run_verify(*opts); });
 }
 

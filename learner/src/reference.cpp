@@ -312,9 +312,35 @@ const json& list(const json& in, const char* key) {
   return *it;
 }
 
+// The numbers of `v` when it is an array of `n` numbers (or n == 1 and a number); else empty.
+std::vector<double> numbers_of(const json* v, size_t n) {
+  std::vector<double> out;
+  if (!v) return out;
+  if (v->is_number() && n == 1) return {v->get<double>()};
+  if (!v->is_array() || v->size() != n) return out;
+  for (const json& x : *v) {
+    if (!x.is_number()) return {};
+    out.push_back(x.get<double>());
+  }
+  return out;
+}
+
+const json* find(const json* obj, const char* key) {
+  if (!obj || !obj->is_object()) return nullptr;
+  auto it = obj->find(key);
+  return it == obj->end() ? nullptr : &*it;
+}
+
+// An after-AdamW tensor is compared by the step it takes: its input, which it is mostly made
+// of, says nothing about the update.
+struct StepRule {
+  std::vector<double> before;  // the parameter before the step (the case's input)
+  std::vector<double> slack;   // how far the answer's gradient error can move its step
+};
+
 // One answered quantity against its expected value (a number or an array of numbers).
 void compare_leaf(const std::string& key, const json& expected, const json* answer, double rel_tol, double abs_tol,
-                  std::vector<ReferenceAgreement>& out) {
+                  std::vector<ReferenceAgreement>& out, const StepRule* step = nullptr) {
   ReferenceAgreement a;
   a.key = key;
   std::vector<const json*> e, v;
@@ -330,13 +356,19 @@ void compare_leaf(const std::string& key, const json& expected, const json* answ
     v.push_back(answer);
   }
   a.count = e.size();
-  // Normwise: each element's error against the quantity's largest magnitude, so the float32
-  // rounding of an element far below its tensor's largest (a few 1e-6 where the tensor is ~1)
-  // agrees, while an error of a fraction of the tensor's scale does not.
+  if (step && (step->before.size() != e.size() || step->slack.size() != e.size())) step = nullptr;
+  // Normwise: each element's error against the quantity's largest magnitude (of the step, for
+  // an after-AdamW tensor), so the float32 rounding of an element far below its tensor's largest
+  // (a few 1e-6 where the tensor is ~1) agrees, while an error of a fraction of the tensor's
+  // scale does not.
   double scale = 0.0;
-  for (const json* x : e)
-    if (x->is_number()) scale = std::max(scale, std::abs(x->get<double>()));
-  const double tolerance = std::max(rel_tol * scale, abs_tol);
+  for (size_t i = 0; i < e.size(); ++i) {
+    if (!e[i]->is_number()) continue;
+    const double x = e[i]->get<double>();
+    scale = std::max(scale, std::abs(step ? x - step->before[i] : x));
+  }
+  a.scale = scale;
+  a.step = step != nullptr;
   for (size_t i = 0; i < e.size(); ++i) {
     if (!e[i]->is_number()) {  // a non-numeric expected value must match exactly
       if (!v[i] || *v[i] != *e[i]) ++a.failures;
@@ -348,11 +380,21 @@ void compare_leaf(const std::string& key, const json& expected, const json* answ
       continue;
     }
     const double ev = e[i]->get<double>(), av = v[i]->get<double>();
-    const double err = std::isnan(av) ? std::numeric_limits<double>::infinity() : std::abs(av - ev);
-    if (!(err <= tolerance)) ++a.failures;
+    double err = std::isnan(av) ? std::numeric_limits<double>::infinity() : std::abs(av - ev);
     a.max_abs_error = std::max(a.max_abs_error, err);
-    a.max_tolerance_used = std::max(a.max_tolerance_used, err / tolerance);
-    if (scale >= abs_tol) a.max_rel_error = std::max(a.max_rel_error, err / scale);
+    double tolerance = std::max(rel_tol * scale, abs_tol);
+    if (step) {
+      // The learner's parameters are float32: rounding the input, the decay factor, the decay and
+      // the update cost up to half an ulp of the value each; 4 ulps are allowed. What the
+      // gradient's error explains is not the step's error.
+      const float f = std::abs(static_cast<float>(ev));
+      const double ulp = static_cast<double>(std::nextafter(f, std::numeric_limits<float>::infinity()) - f);
+      tolerance = rel_tol * scale + 4.0 * ulp;
+      err = std::max(0.0, err - step->slack[i]);
+    }
+    if (!(err <= tolerance)) ++a.failures;
+    a.max_tolerance_used = std::max(a.max_tolerance_used, err == 0.0 ? 0.0 : err / tolerance);
+    if (scale > 0.0 && (step || scale >= abs_tol)) a.max_rel_error = std::max(a.max_rel_error, err / scale);
   }
   out.push_back(std::move(a));
 }
@@ -361,16 +403,62 @@ void compare_tree(const std::string& key, const json& expected, const json* answ
                   std::vector<ReferenceAgreement>& out) {
   if (expected.is_object()) {
     for (auto it = expected.begin(); it != expected.end(); ++it) {
-      const json* sub = nullptr;
-      if (answer && answer->is_object()) {
-        auto found = answer->find(it.key());
-        if (found != answer->end()) sub = &*found;
-      }
-      compare_tree(key + "." + it.key(), it.value(), sub, rel_tol, abs_tol, out);
+      compare_tree(key + "." + it.key(), it.value(), find(answer, it.key().c_str()), rel_tol, abs_tol, out);
     }
     return;
   }
   compare_leaf(key, expected, answer, rel_tol, abs_tol, out);
+}
+
+// AdamW's first step moves an element by lr g / (|g| + eps) (m_hat = g, sqrt(v_hat) = |g|), g
+// the clipped gradient; where |g| is near eps, a gradient that agrees normwise can still move
+// it by up to 2 lr, so each element may be off by what the answer's gradient moves it by.
+std::vector<double> gradient_slack(const json& c, const json& expected, const json* answer, const char* tensor,
+                                   size_t n) {
+  std::vector<double> slack(n, 0.0);
+  const json* hyper = find(&c, "hyper");
+  const std::vector<double> lr = numbers_of(find(hyper, "lr"), 1), eps = numbers_of(find(hyper, "adam_eps"), 1),
+                            max_norm = numbers_of(find(hyper, "max_grad_norm"), 1);
+  if (lr.empty() || eps.empty() || max_norm.empty()) return slack;
+  // torch's clip_grad_norm_: every gradient times min(1, max_norm / (norm + 1e-6)).
+  auto clipped = [&](const json* side) {
+    std::vector<double> g = numbers_of(find(find(side, "grad"), tensor), n);
+    const std::vector<double> norm = numbers_of(find(side, "grad_norm_before_clip"), 1);
+    if (g.empty() || norm.empty()) return std::vector<double>{};
+    const double coef = std::min(1.0, max_norm[0] / (norm[0] + 1e-6));
+    for (double& x : g) x *= coef;
+    return g;
+  };
+  const std::vector<double> ge = clipped(&expected), ga = clipped(answer);
+  if (ge.empty() || ga.empty()) return slack;
+  auto f = [&](double g) { return g / (std::abs(g) + eps[0]); };
+  for (size_t i = 0; i < n; ++i) slack[i] = lr[0] * std::abs(f(ga[i]) - f(ge[i]));
+  return slack;
+}
+
+// One case's expected values; after_adamw by its step (StepRule).
+void compare_case(const std::string& where, const json& c, const json* answer, double rel_tol, double abs_tol,
+                  std::vector<ReferenceAgreement>& out) {
+  const json& expected = c.at("expected");
+  if (!expected.is_object()) {
+    compare_leaf(where, expected, answer, rel_tol, abs_tol, out);
+    return;
+  }
+  for (auto it = expected.begin(); it != expected.end(); ++it) {
+    const std::string key = where + "." + it.key();
+    const json* sub = find(answer, it.key().c_str());
+    if (it.key() != "after_adamw" || !it.value().is_object()) {
+      compare_tree(key, it.value(), sub, rel_tol, abs_tol, out);
+      continue;
+    }
+    for (auto t = it.value().begin(); t != it.value().end(); ++t) {
+      const size_t n = t.value().is_array() ? t.value().size() : 1;
+      StepRule rule{numbers_of(find(find(&c, "inputs"), t.key().c_str()), n),
+                    gradient_slack(c, expected, answer, t.key().c_str(), n)};
+      compare_leaf(key + "." + t.key(), t.value(), find(sub, t.key().c_str()), rel_tol, abs_tol, out,
+                   rule.before.empty() ? nullptr : &rule);
+    }
+  }
 }
 
 const json* answer_at(const json& answers, const char* list_key, size_t i) {
@@ -407,7 +495,7 @@ std::vector<ReferenceAgreement> compare_reference(const json& in, const json& an
   for (size_t i = 0; i < cases.size(); ++i) {
     const std::string where = "cases[" + std::to_string(i) + "]";
     if (!cases[i].is_object() || !cases[i].contains("expected")) continue;  // nothing pinned
-    compare_tree(where, cases[i].at("expected"), answer_at(answers, "cases", i), rel_tol, abs_tol, out);
+    compare_case(where, cases[i], answer_at(answers, "cases", i), rel_tol, abs_tol, out);
   }
   if (in.contains("gae")) {
     const json& gae = list(in, "gae");

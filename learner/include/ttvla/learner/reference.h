@@ -41,9 +41,11 @@ struct ReferenceAgreement {
   std::string key;            // e.g. "cases[1].grad.B2", "gae[0].expected_advantage"
   size_t count = 0;           // numbers compared
   size_t failures = 0;        // numbers outside the tolerance (or missing / mis-shaped answers)
-  double max_abs_error = 0.0;
-  double max_rel_error = 0.0;  // max |error| / max|expected| over the quantity (normwise)
-  double max_tolerance_used = 0.0;  // max |error| / max(rel_tol max|expected|, abs_tol): <= 1 agrees
+  bool step = false;          // compared by its AdamW step (after_adamw), see compare_reference
+  double scale = 0.0;         // max |expected| over the quantity; of the step for after_adamw
+  double max_abs_error = 0.0;  // max |answer - expected|
+  double max_rel_error = 0.0;  // max judged error (|answer - expected| but for after_adamw) / scale
+  double max_tolerance_used = 0.0;  // max judged error / its tolerance: <= 1 agrees
   bool ok() const { return failures == 0; }
 };
 
@@ -52,6 +54,16 @@ struct ReferenceAgreement {
 // quantity agrees when |answer - expected| <= max(rel_tol * max|expected of the quantity|,
 // abs_tol), so float32 rounding of elements far below their tensor's largest passes and an
 // error on the tensor's scale does not. A missing or mis-shaped answer is a failure of its key.
+//
+// after_adamw is judged by the step it takes, s = expected - input (about lr per element), as
+// against the input's scale (~1) the step is at the tolerance: on ppo_lora_reference_large.json
+// no step at all agreed for B2, half a step for every tensor. An element agrees when
+//   |answer - expected| - lr |f(g_answer) - f(g_expected)| <= rel_tol * max|s| + 4 ulp_f32(expected)
+// (the left side is the judged error):
+// 4 float32 ulps of the parameter cover rounding its input, the decay factor, the decay and the
+// update (half an ulp each); f(g) = g / (|g| + adam_eps) is AdamW's first step for the clipped
+// gradient g, and the last term what the answer's gradient error can move it by (large only
+// where |g| is near adam_eps; that error is the gradient's own to answer for).
 std::vector<ReferenceAgreement> compare_reference(const nlohmann::json& in, const nlohmann::json& answers,
                                                   double rel_tol = 1e-4, double abs_tol = 1e-6);
 
