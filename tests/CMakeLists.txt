@@ -45,13 +45,15 @@ if(TARGET ttvla_dds)
 endif()
 
 # The `ttvla` command's eval options and results.json's header (report_header), built from the
-# command's own sources: no library holds them.
+# command's own sources: no library holds them; and `ttvla verify-reference`, run.
 if(TARGET ttvla)
   ttvla_add_test_folder(unit/cli unit ttvla_orchestrator ttvla_dds ttvla_sim ttvla_learner ttvla_policy ttvla_common
                         CLI11::CLI11 nlohmann_json::nlohmann_json opencv_imgcodecs opencv_imgproc)
   target_sources(ttvla_tests_unit_cli PRIVATE ${CMAKE_SOURCE_DIR}/cli/cmd_eval.cpp ${CMAKE_SOURCE_DIR}/cli/eval_report.cpp
                                               ${CMAKE_SOURCE_DIR}/cli/plot.cpp ${CMAKE_SOURCE_DIR}/cli/process.cpp)
   target_include_directories(ttvla_tests_unit_cli PRIVATE ${CMAKE_SOURCE_DIR}/cli)
+  # test_verify_reference.cpp runs the command itself (its exit status is the verdict).
+  add_dependencies(ttvla_tests_unit_cli ttvla)
 endif()
 
 # The deployment files, checked without docker (docker does not run on the CI machines).
