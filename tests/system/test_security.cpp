@@ -145,4 +145,37 @@ TEST_F(Security, AServiceToldToReachOtherHostsRefusesToStartWithoutIt) {
   EXPECT_NE(open.log().find("WITHOUT DDS Security (TTVLA_INSECURE=1)"), std::string::npos) << open.log();
 }
 
+// The reproduction of the handshake race (docs/RELIABILITY.md, "DDS Security pairings that never
+// complete"): four secure participants, then, round after round, a fifth that meets all four at
+// once. A round fails when its writer has not matched all four readers 20 s on (the others take
+// about a second). Disabled: 100 rounds take minutes.
+//   build/bin/ttvla_tests_system --gtest_also_run_disabled_tests \
+//     --gtest_filter='Security.DISABLED_AParticipantMeetingFourAtOnceMatchesEveryOne'
+// TTVLA_HANDSHAKE_ROUNDS sets the rounds (100).
+TEST_F(Security, DISABLED_AParticipantMeetingFourAtOnceMatchesEveryOne) {
+  const char* rounds_text = std::getenv("TTVLA_HANDSHAKE_ROUNDS");
+  const int rounds = rounds_text ? std::atoi(rounds_text) : 100;
+  use("good", "record");  // may read every topic
+  std::vector<std::unique_ptr<dds::Participant>> four;
+  std::vector<std::unique_ptr<dds::Reader<msg::EpisodeCommand>>> readers;
+  for (int i = 0; i < 4; ++i) {
+    four.push_back(std::make_unique<dds::Participant>(dds::ParticipantOptions{.name = "ttvla-record-" + std::to_string(i)}));
+    readers.push_back(std::make_unique<dds::Reader<msg::EpisodeCommand>>(*four.back()));
+  }
+  use("good", "eval");  // may publish episode commands
+  int hung = 0;
+  for (int round = 0; round < rounds; ++round) {
+    dds::Participant fifth({.name = "ttvla-eval"});
+    dds::Writer<msg::EpisodeCommand> commands(fifth);
+    const auto start = std::chrono::steady_clock::now();
+    const bool all = commands.wait_for_matched(4, 20s);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (!all) ++hung;
+    std::printf("round %d: %zu of 4 matched after %.2f s%s\n", round + 1, commands.matched(), s, all ? "" : "  HUNG");
+    std::fflush(stdout);
+  }
+  std::printf("%d of %d rounds left a pairing incomplete after 20 s\n", hung, rounds);
+  EXPECT_EQ(hung, 0);
+}
+
 }  // namespace

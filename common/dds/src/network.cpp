@@ -147,24 +147,45 @@ NetworkScope resolve_network_scope(const NetworkEnvironment& env) {
 void apply_network_scope(const NetworkScope& scope, const std::string& name,
                          eprosima::fastdds::dds::DomainParticipantQos& qos) {
   using eprosima::fastdds::rtps::UDPv4TransportDescriptor;
+  using eprosima::fastrtps::rtps::IPLocator;
+  using eprosima::fastrtps::rtps::Locator_t;
+  // Secured, discovery comes in on one channel: a UDP unicast port (no multicast, no shared
+  // memory), so one receiving thread handles every new participant in turn. Fast DDS 2.9.1
+  // matches the handshake endpoints of participants met at the same moment on several channels
+  // through one shared temporary, and one of the pairings can hang for good (docs/RELIABILITY.md,
+  // "DDS Security pairings that never complete"). Announcements then go to the peers' unicast
+  // ports: TTVLA_PEERS, and loopback. Not with TTVLA_NETWORK=hosts alone, whose discovery is
+  // multicast by definition.
+  const bool one_discovery_channel = scope.secured && (!scope.across_hosts || !scope.peer_ipv4.empty());
+  const bool unicast_discovery = one_discovery_channel || !scope.peer_ipv4.empty();
+
   for (auto& transport : qos.transport().user_transports) {
     const auto* udp = dynamic_cast<const UDPv4TransportDescriptor*>(transport.get());
     if (!udp) continue;
     auto own = std::make_shared<UDPv4TransportDescriptor>(*udp);
     if (!scope.across_hosts) own->interfaceWhiteList = {"127.0.0.1"};
     // A peer address stands for this many participants on its host (their well-known ports).
-    if (!scope.peer_ipv4.empty()) own->maxInitialPeersRange = 32;
+    if (unicast_discovery) own->maxInitialPeersRange = 32;
     transport = own;
   }
-  // Loopback too, so that participants on this host find each other without listing it.
-  std::vector<std::string> peers = scope.peer_ipv4;
-  if (!peers.empty() && std::find(peers.begin(), peers.end(), "127.0.0.1") == peers.end()) peers.push_back("127.0.0.1");
-  for (const std::string& address : peers) {
-    eprosima::fastrtps::rtps::Locator_t peer;
-    peer.kind = LOCATOR_KIND_UDPv4;
-    peer.port = 0;  // every participant id's unicast discovery port, up to maxInitialPeersRange
-    eprosima::fastrtps::rtps::IPLocator::setIPv4(peer, address);
-    qos.wire_protocol().builtin.initialPeersList.push_back(peer);
+  if (one_discovery_channel) {
+    Locator_t own;
+    own.kind = LOCATOR_KIND_UDPv4;
+    own.port = 0;  // the participant id's well-known port
+    IPLocator::setIPv4(own, scope.across_hosts ? "0.0.0.0" : "127.0.0.1");
+    qos.wire_protocol().builtin.metatrafficUnicastLocatorList.push_back(own);
+  }
+  if (unicast_discovery) {
+    // Loopback too, so that participants on this host find each other without listing it.
+    std::vector<std::string> peers = scope.peer_ipv4;
+    if (std::find(peers.begin(), peers.end(), "127.0.0.1") == peers.end()) peers.push_back("127.0.0.1");
+    for (const std::string& address : peers) {
+      Locator_t peer;
+      peer.kind = LOCATOR_KIND_UDPv4;
+      peer.port = 0;  // every participant id's unicast discovery port, up to maxInitialPeersRange
+      IPLocator::setIPv4(peer, address);
+      qos.wire_protocol().builtin.initialPeersList.push_back(peer);
+    }
   }
   if (scope.across_hosts && !scope.secured)
     spdlog::warn("dds: participant '{}' reaches other hosts ({}) WITHOUT DDS Security (TTVLA_INSECURE=1): any host "

@@ -5,6 +5,7 @@
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 #include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+#include <fastrtps/utils/IPLocator.h>
 
 #include "ttvla/dds/network.h"
 #include "ttvla/dds/participant.h"
@@ -120,4 +121,24 @@ TEST(NetworkScope, PeersBecomeInitialPeersOnEveryInterface) {
                     std::to_string(locator.address[14]) + "." + std::to_string(locator.address[15]));
   }
   EXPECT_EQ(peers, (std::vector<std::string>{"10.0.0.2", "127.0.0.1"}));
+}
+
+// Secured, discovery comes in on one UDP unicast port (one receiving thread), announced to
+// loopback: the fix for Fast DDS 2.9.1's handshake race (docs/RELIABILITY.md).
+TEST(NetworkScope, SecuredDiscoveryComesInOnOneUnicastPort) {
+  auto qos = profile_qos();
+  apply_network_scope(resolve_network_scope({.security_dir = "/secure"}), "test", qos);
+  const auto& meta = qos.wire_protocol().builtin.metatrafficUnicastLocatorList;
+  ASSERT_EQ(meta.size(), 1u);
+  EXPECT_EQ(meta.begin()->kind, LOCATOR_KIND_UDPv4);
+  EXPECT_EQ(eprosima::fastrtps::rtps::IPLocator::ip_to_string(*meta.begin()), "127.0.0.1");
+  EXPECT_TRUE(qos.wire_protocol().builtin.metatrafficMulticastLocatorList.empty());
+  ASSERT_EQ(qos.wire_protocol().builtin.initialPeersList.size(), 1u);
+  EXPECT_EQ(eprosima::fastrtps::rtps::IPLocator::ip_to_string(*qos.wire_protocol().builtin.initialPeersList.begin()),
+            "127.0.0.1");
+  // Open on one host, discovery stays as the profile has it (multicast and shared memory).
+  auto open = profile_qos();
+  apply_network_scope(resolve_network_scope({}), "test", open);
+  EXPECT_TRUE(open.wire_protocol().builtin.metatrafficUnicastLocatorList.empty());
+  EXPECT_TRUE(open.wire_protocol().builtin.initialPeersList.empty());
 }

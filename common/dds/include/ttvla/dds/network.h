@@ -49,7 +49,10 @@ NetworkScope resolve_network_scope(const NetworkEnvironment& env);
 // Applies a scope to a participant's QoS (from its profile): the UDP transports are copied (the
 // profile's own descriptors are shared by every participant of the process) and bound to
 // loopback on one host; TTVLA_PEERS become initial peers, each standing for the first 32
-// participants of that host. Logs a warning for `name` when across hosts without security.
+// participants of that host. A secured participant (unless TTVLA_NETWORK=hosts without peers)
+// takes discovery on one UDP unicast port, announcing itself to its peers and to loopback: Fast
+// DDS 2.9.1 can leave a security handshake hanging when participants are met at once on several
+// channels (docs/RELIABILITY.md). Logs a warning for `name` when across hosts without security.
 void apply_network_scope(const NetworkScope& scope, const std::string& name,
                          eprosima::fastdds::dds::DomainParticipantQos& qos);
 
