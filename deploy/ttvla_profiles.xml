@@ -19,10 +19,10 @@
            a 921,600-byte frame over it is lossy and slow (p50 11 ms); a 16 MiB segment holds ~17
            frames in flight per participant. Messages are fragmented to the UDP limit anyway
            (the participant uses the smallest maxMessageSize of its transports).
-           Data sharing is OFF on every topic: with Fast DDS 2.9.1 it lost samples of the
-           lockstep loop now and then (an observation whose action never came; a progress writer
-           that refused every write after ~32 samples), in about 1 of 5 runs of the four-process
-           system tests, and in 0 of 6 with it off. The SHM transport keeps a frame well under
+           Data sharing is OFF on every topic: a volatile data-sharing reader skips what its
+           writer wrote between matching it and being matched by it, and the lockstep loop writes
+           frame 0 in that window (docs/RELIABILITY.md, "Data sharing": 6 of 10 runs lost a
+           frame so, 0 of 10 with it off). The SHM transport keeps a frame well under
            the 1 ms target; see docs/RESULTS.md for the figures. -->
       <transport_descriptor>
         <transport_id>ttvla_shm</transport_id>
