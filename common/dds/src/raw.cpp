@@ -135,11 +135,14 @@ struct RawReader::Impl : public fdds::DataReaderListener {
   std::mutex callback_mutex;
   bool closing = false;
 
-  void on_data_available(fdds::DataReader*) override {
+  // Takes from the DataReader it is given, not `reader`: a writer's history (transient local) can
+  // arrive before create_datareader() has returned and set `reader` (a data race ThreadSanitizer
+  // found in the record tests; `reader` could still be null there).
+  void on_data_available(fdds::DataReader* from) override {
     std::lock_guard<std::mutex> lock(callback_mutex);
     if (closing) return;
     fdds::SampleInfo info;
-    while (reader->take_next_sample(&scratch, &info) == ReturnCode_t::RETCODE_OK) {
+    while (from->take_next_sample(&scratch, &info) == ReturnCode_t::RETCODE_OK) {
       if (!info.valid_data) continue;
       ++received;
       RawSample sample{scratch.data(), scratch.size(), to_ns(info.source_timestamp), to_ns(info.reception_timestamp),
