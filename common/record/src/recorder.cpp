@@ -276,11 +276,16 @@ bool Recorder::wait_for_writers(size_t count, std::chrono::milliseconds timeout)
 }
 
 std::map<std::string, TopicCounts> Recorder::counts() const {
+  // The readers' lost counts first, outside the mutex: Fast DDS calls enqueue() (which takes the
+  // mutex) holding its reader's lock, and lost() takes that lock, so asking under the mutex is the
+  // reverse order, a deadlock when a sample arrives meanwhile (found by ThreadSanitizer).
+  std::vector<uint64_t> lost;
+  for (const auto& reader : impl_->readers) lost.push_back(reader->lost());
   std::lock_guard<std::mutex> lock(impl_->mutex);
   std::map<std::string, TopicCounts> out;
   for (size_t i = 0; i < impl_->specs.size(); ++i) {
     out[impl_->specs[i].topic] = impl_->counts[i];
-    if (i < impl_->readers.size()) out[impl_->specs[i].topic].lost = impl_->readers[i]->lost();
+    if (i < lost.size()) out[impl_->specs[i].topic].lost = lost[i];
   }
   if (impl_->image_channel) out[kImageTopic].written = impl_->images_written;
   return out;
