@@ -7,8 +7,10 @@
 //                    progress, commands          checksums
 //   ttvla-inference  commands, observations,  -> actions: identical tokens, actions, logp and
 //                    adapters                    adapter versions
-// Floating-point results are bit-exact between builds of one SIMD level. When this build's level
-// is not the golden's, the learner and inference comparisons use an explicit tolerance
+// Floating-point results are bit-exact between builds of one SIMD level and compiler. When this
+// build's level is not the golden's, or its compiler is not GCC (the goldens come from
+// scripts/build.sh's build; clang, as in the sanitizer builds, contracts and vectorises
+// differently), the learner and inference comparisons use an explicit tolerance
 // (kCrossSimdTolerance, relative) on floating-point fields and leave out the hashes of float data
 // (checksums, tensor hashes); integers (versions, steps, tokens) stay exact.
 #include <gtest/gtest.h>
@@ -31,6 +33,11 @@ using namespace std::chrono_literals;
 namespace {
 
 constexpr double kCrossSimdTolerance = 1e-3;
+#if defined(__GNUC__) && !defined(__clang__)
+constexpr bool kGoldensCompiler = true;  // built by the goldens' compiler (GCC)
+#else
+constexpr bool kGoldensCompiler = false;
+#endif
 
 const std::string kGoldenDir = std::string(TTVLA_SOURCE_DIR) + "/tests/data/golden";
 const std::string kGolden = kGoldenDir + "/loop.mcap";
@@ -48,10 +55,11 @@ class Replay : public ::testing::Test {
     const std::string shipped = policy::CompactVla::load(policy::default_model_path()).base_model_id();
     ASSERT_EQ(info.at("base_model_id").get<std::string>(), shipped)
         << "the goldens were recorded with another policy than the shipped one: run scripts/regen-goldens.sh";
-    same_simd_ = info.at("simd_level").get<std::string>() == TTVLA_SIMD_LEVEL;
+    same_simd_ = info.at("simd_level").get<std::string>() == TTVLA_SIMD_LEVEL && kGoldensCompiler;
     if (!same_simd_)
-      std::fprintf(stderr, "goldens recorded at SIMD level %s, this build is %s: comparing with tolerance %g\n",
-                   info.at("simd_level").get<std::string>().c_str(), TTVLA_SIMD_LEVEL, kCrossSimdTolerance);
+      std::fprintf(stderr, "goldens recorded by GCC at SIMD level %s, this build is %s at %s: comparing with tolerance %g\n",
+                   info.at("simd_level").get<std::string>().c_str(), kGoldensCompiler ? "GCC" : "another compiler",
+                   TTVLA_SIMD_LEVEL, kCrossSimdTolerance);
   }
 
   // Starts `service` with `args`, replays `inputs` of the golden in lockstep and returns the
