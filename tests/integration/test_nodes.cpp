@@ -196,7 +196,9 @@ TEST_F(Nodes, AnInvalidFrameIsCountedByReasonAndTheNextOneIsAnswered) {
   ttvla::dds::Reader<msg::Action> actions(test);
   msg::Action a;
   EXPECT_TRUE(ask(observations, actions, ttvla::testing::observation(2, 0, 16, 12), a));
-  EXPECT_GE(node.counts().actions, 1u);
+  // Counted once write() returns: the answer can be here first (delivery within the process is
+  // synchronous), as seen under ThreadSanitizer's slowdown.
+  EXPECT_TRUE(eventually([&] { return node.counts().actions >= 1u; })) << node.counts().actions;
 }
 
 TEST_F(Nodes, TheSimEndsAnEpisodeWhosePolicyNeverJoinsWithTheReason) {
