@@ -15,16 +15,40 @@
 
 #include <opencv2/imgproc.hpp>
 
-// Counting malloc for the steady-state test (glibc exports __libc_malloc; free stays glibc's).
-extern "C" void* __libc_malloc(size_t size);
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
+#define TTVLA_SANITIZER_ALLOCATOR 1
+#endif
+#endif
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define TTVLA_SANITIZER_ALLOCATOR 1
+#endif
+
+// Counting allocations for the steady-state test.
 namespace {
 std::atomic<bool> g_count_mallocs{false};
 std::atomic<long> g_mallocs{0};
-}  // namespace
-extern "C" void* malloc(size_t size) noexcept {
+void count_malloc() {
   if (g_count_mallocs.load(std::memory_order_relaxed)) g_mallocs.fetch_add(1, std::memory_order_relaxed);
+}
+}  // namespace
+#ifdef TTVLA_SANITIZER_ALLOCATOR
+// A sanitizer owns malloc and free: replacing malloc alone would pair glibc's malloc with the
+// sanitizer's free (under ASan the binary died before main, in ASan's own start-up, freeing a
+// dlerror string glibc had allocated). Its allocation hook counts instead.
+#include <sanitizer/allocator_interface.h>
+namespace {
+[[maybe_unused]] const int g_malloc_hook = __sanitizer_install_malloc_and_free_hooks(
+    [](const volatile void*, size_t) { count_malloc(); }, [](const volatile void*) {});
+}  // namespace
+#else
+// glibc exports __libc_malloc; free stays glibc's.
+extern "C" void* __libc_malloc(size_t size);
+extern "C" void* malloc(size_t size) noexcept {
+  count_malloc();
   return __libc_malloc(size);
 }
+#endif
 
 namespace ttvla::policy {
 namespace {
