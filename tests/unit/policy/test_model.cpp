@@ -8,6 +8,7 @@
 
 #include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 
 #include "fd_check.h"
@@ -582,6 +583,13 @@ TEST(CompactVla, ForwardDoesNotAllocateInSteadyState) {
   VlaWorkspace ws;
   model.forward(batch.inputs, ws);
   model.forward(batch.inputs, ws);
+  // The counter counts (a broken one would pass below vacuously).
+  g_mallocs = 0;
+  g_count_mallocs = true;
+  void* (*volatile allocate)(size_t) = std::malloc;
+  std::free(allocate(64));
+  g_count_mallocs = false;
+  ASSERT_GE(g_mallocs.load(), 1);
   g_mallocs = 0;
   g_count_mallocs = true;
   model.forward(batch.inputs, ws);
