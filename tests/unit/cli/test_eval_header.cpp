@@ -19,14 +19,23 @@ namespace ttvla::cli {
 namespace {
 
 // The eval and up commands as `ttvla` defines them, parsed from `command_line` without running.
+// The commands' callbacks stay: they own the options' storage (replacing them freed it before
+// the parse wrote the values: a heap use after free AddressSanitizer found). The app's own
+// parse-complete callback runs after the values are stored and before the commands' callbacks;
+// it stops there.
 struct ParsedCommands {
+  struct Parsed {};
   CLI::App app;
   CLI::App* command = nullptr;
   explicit ParsedCommands(const std::string& command_line) {
     add_eval_command(app);
     add_up_command(app);
-    for (const char* name : {"eval", "up"}) app.get_subcommand(name)->callback(nullptr);
-    app.parse(command_line, false);
+    app.parse_complete_callback([] { throw Parsed{}; });
+    try {
+      app.parse(command_line, false);
+      ADD_FAILURE() << "the command would have run";
+    } catch (const Parsed&) {
+    }
     command = app.get_subcommands().front();
   }
 };
