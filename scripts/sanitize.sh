@@ -30,7 +30,9 @@ case "$kind" in
              ttvla_tests_unit_bridge ttvla_tests_unit_orchestrator ttvla_tests_unit_cli ttvla_tests_integration
              ttvla ttvla-sim ttvla-inference ttvla-reward ttvla-learner ttvla-policy-bridge ttvla-expert)
     labels="unit|integration"
-    export ASAN_OPTIONS="detect_leaks=1:new_delete_type_mismatch=0:abort_on_error=0:${ASAN_OPTIONS:-}"
+    # new_delete_type_mismatch=0: Fast DDS 2.9.1 deletes a statistics object with the wrong size
+    # whenever a participant goes (docs/RELIABILITY.md); ASan has no narrower suppression for it.
+    export ASAN_OPTIONS="detect_leaks=1:new_delete_type_mismatch=0:${ASAN_OPTIONS:-}"
     export LSAN_OPTIONS="suppressions=$supp/lsan.supp:print_suppressions=0:${LSAN_OPTIONS:-}"
     export UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1:suppressions=$supp/ubsan.supp:${UBSAN_OPTIONS:-}"
     ;;
