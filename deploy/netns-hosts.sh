@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Several hosts on one machine for the multi-host tests: network namespaces joined by veth pairs
-# to a bridge in a namespace of its own that forwards no multicast (so DDS can only discover
-# through a Discovery Server, as across routed networks). Needs root.
+# Several hosts on one machine, for the multi-host tests and `ttvla soak --hosts`: network
+# namespaces joined by veth pairs to a bridge in a namespace of its own that forwards no multicast
+# (so DDS can only discover through a Discovery Server or listed peers, as across routed
+# networks). Each host's link is its eth0 (`ip -n PREFIX-I link set eth0 down` cuts it). Root.
 #
 #   hosts.sh up PREFIX N      hosts PREFIX-1 .. PREFIX-N with 10.66.0.1 .. 10.66.0.N/24
 #   hosts.sh down PREFIX N    removes them (also what an earlier failed run left)

@@ -1,4 +1,4 @@
-// Several hosts on one machine (network namespaces, tests/system/netns/hosts.sh): a Discovery
+// Several hosts on one machine (network namespaces, deploy/netns-hosts.sh): a Discovery
 // Server, the sim, the inference service, the reward service, the learner and the evaluator each
 // on a host of its own, UDP only, joined by a bridge that forwards no multicast, so the services
 // can only find each other through the server (ROS_DISCOVERY_SERVER), as on routed networks.
@@ -20,7 +20,7 @@ using namespace std::chrono_literals;
 namespace {
 
 const std::string kBin = std::string(TTVLA_BINARY_DIR) + "/bin/";
-const std::string kHosts = std::string(TTVLA_SOURCE_DIR) + "/tests/system/netns/hosts.sh";
+const std::string kHosts = std::string(TTVLA_SOURCE_DIR) + "/deploy/netns-hosts.sh";
 const std::string kGolden = std::string(TTVLA_SOURCE_DIR) + "/tests/data/golden/loop.mcap";
 // 1 discovery server, 2 sim, 3 inference, 4 reward, 5 learner, 6 eval, 7 a host without security
 constexpr int kHostCount = 7;
@@ -72,6 +72,34 @@ class MultiHost : public ::testing::Test {
     return std::string(std::istreambuf_iterator<char>(in), {});
   }
 
+  // The sim, inference, reward and learner services on hosts 2..5; the inference service.
+  ttvla::testing::Service& start_services() {
+    start(2, kBin + "ttvla-sim", {}, "sim");
+    auto& inference = start(3, kBin + "ttvla-inference", {}, "inference");
+    start(4, kBin + "ttvla-reward", {}, "reward");
+    start(5, kBin + "ttvla-learner", {}, "learner");
+    return inference;
+  }
+  // One TT-VLA episode of 16 steps (seed 0, after the warm-up) from the evaluator on host 6: its
+  // record, or null after a failure that shows every log.
+  nlohmann::json run_episode() {
+    const std::string out = (dir_ / "eval").string();
+    auto& eval = start(6, kBin + "ttvla",
+                       {"eval", "--services", "external", "--policy", "vla", "--arms", "ttvla", "--suite", "training",
+                        "--trials", "1", "--horizon", "16", "--seed", "0", "--out", out},
+                       "eval");
+    const int code = eval.wait_exit(180s);
+    std::string logs;
+    for (const char* name : {"eval", "sim", "inference", "learner", "discovery"}) logs += std::string(name) + ":\n" + log_of(name) + "\n";
+    std::ifstream records(out + "/episodes.jsonl");
+    std::string line;
+    if (code != 0 || !std::getline(records, line)) {
+      ADD_FAILURE() << "the eval exited with " << code << " and no record:\n" << logs;
+      return nullptr;
+    }
+    return nlohmann::json::parse(line);
+  }
+
   // What an unsecured host (7) gets to the services: a replay of a recorded loop's adapters,
   // and actions (log "host7-replay"), waiting up to 10 s for a reader of each.
   void replay_from_unsecured_host() {
@@ -91,24 +119,10 @@ class MultiHost : public ::testing::Test {
 
 TEST_F(MultiHost, TtvlaEpisodeCompletesWithEveryServiceOnItsOwnHost) {
   start(1, "/usr/bin/fast-discovery-server", {"-i", "0", "-l", "10.66.0.1", "-p", "11811"}, "discovery");
-  start(2, kBin + "ttvla-sim", {}, "sim");
-  auto& inference = start(3, kBin + "ttvla-inference", {}, "inference");
-  start(4, kBin + "ttvla-reward", {}, "reward");
-  start(5, kBin + "ttvla-learner", {}, "learner");
-  const std::string out = (dir_ / "eval").string();
-  auto& eval = start(6, kBin + "ttvla",
-                     {"eval", "--services", "external", "--policy", "vla", "--arms", "ttvla", "--suite", "training",
-                      "--trials", "1", "--horizon", "16", "--seed", "0", "--out", out},
-                     "eval");
-  const int code = eval.wait_exit(180s);
-  const std::string logs = "eval:\n" + log_of("eval") + "\nsim:\n" + log_of("sim") + "\ninference:\n" + log_of("inference") +
-                           "\nlearner:\n" + log_of("learner") + "\ndiscovery:\n" + log_of("discovery");
-  ASSERT_EQ(code, 0) << logs;
-
-  std::ifstream records(out + "/episodes.jsonl");
-  std::string line;
-  ASSERT_TRUE(std::getline(records, line)) << logs;
-  const nlohmann::json episode = nlohmann::json::parse(line);
+  auto& inference = start_services();
+  const nlohmann::json episode = run_episode();
+  ASSERT_FALSE(episode.is_null());
+  const std::string line = episode.dump();
   EXPECT_TRUE(episode["finished"].get<bool>()) << line;
   EXPECT_EQ(episode["arm"], "ttvla");
   // A progress value for every step the episode ran, from the reward host.
@@ -117,7 +131,7 @@ TEST_F(MultiHost, TtvlaEpisodeCompletesWithEveryServiceOnItsOwnHost) {
   for (const auto& p : progress) EXPECT_GE(p.get<double>(), 0.0) << line;
   // The learner on its host updated the adapter from the other hosts' observations, actions and
   // progress (its per-episode summary of the warm-up episode).
-  EXPECT_NE(log_of("learner").find("updates"), std::string::npos) << logs;
+  EXPECT_NE(log_of("learner").find("updates"), std::string::npos) << log_of("learner");
   // Open across hosts only because it was told so, and every service says so.
   for (const char* service : {"sim", "inference", "reward", "learner", "eval"})
     EXPECT_NE(log_of(service).find("WITHOUT DDS Security"), std::string::npos) << service << ": " << log_of(service);
@@ -141,24 +155,11 @@ TEST_F(MultiHost, SecuredServicesGiveAnUnsecuredHostNothing) {
   unsetenv("TTVLA_INSECURE");
   setenv("TTVLA_PEERS", kServiceHosts.c_str(), 1);
   setenv("TTVLA_SECURITY_DIR", security.c_str(), 1);
-  start(2, kBin + "ttvla-sim", {}, "sim");
-  auto& inference = start(3, kBin + "ttvla-inference", {}, "inference");
-  start(4, kBin + "ttvla-reward", {}, "reward");
-  start(5, kBin + "ttvla-learner", {}, "learner");
-  const std::string out = (dir_ / "eval").string();
-  auto& eval = start(6, kBin + "ttvla",
-                     {"eval", "--services", "external", "--policy", "vla", "--arms", "ttvla", "--suite", "training",
-                      "--trials", "1", "--horizon", "16", "--seed", "0", "--out", out},
-                     "eval");
-  const int code = eval.wait_exit(180s);
-  const std::string logs = "eval:\n" + log_of("eval") + "\nsim:\n" + log_of("sim") + "\ninference:\n" +
-                           log_of("inference") + "\nlearner:\n" + log_of("learner");
-  ASSERT_EQ(code, 0) << logs;
-  std::ifstream records(out + "/episodes.jsonl");
-  std::string line;
-  ASSERT_TRUE(std::getline(records, line)) << logs;
-  EXPECT_TRUE(nlohmann::json::parse(line)["finished"].get<bool>()) << line;
-  EXPECT_EQ(log_of("inference").find("WITHOUT DDS Security"), std::string::npos) << logs;
+  auto& inference = start_services();
+  const nlohmann::json episode = run_episode();
+  ASSERT_FALSE(episode.is_null());
+  EXPECT_TRUE(episode["finished"].get<bool>()) << episode.dump();
+  EXPECT_EQ(log_of("inference").find("WITHOUT DDS Security"), std::string::npos) << log_of("inference");
 
   replay_from_unsecured_host();
   for (const char* topic : {"ttvla/lora_delta has 0 of 1 readers", "ttvla/action has 0 of 1 readers"})
