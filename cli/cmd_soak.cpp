@@ -18,7 +18,7 @@
 // (`--services external`), secured as docs/DEPLOY.md says (TTVLA_SECURITY_DIR, TTVLA_PEERS). The
 // chaos then takes a host's link down for --down-min-s to --down-max-s instead of killing;
 // the soak restarts a service that exits all the same (`restarts`, goal 0), and reports
-// `link_downs` in place of `kills`.
+// `link_downs` in place of `kills`. --open runs the same without DDS Security.
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
@@ -55,7 +55,7 @@ struct SoakOptions {
   std::string out = "out/soak";
   std::string json_path;
   bool resume = false;
-  bool hosts = false;
+  bool hosts = false, open = false;
   double down_min_s = 2, down_max_s = 5;
 };
 
@@ -85,16 +85,22 @@ class NamespaceHosts {
     std::system((script_ + " down " + prefix_ + " " + std::to_string(kCount) + " >/dev/null 2>&1").c_str());
     run_or_throw(script_ + " up " + prefix_ + " " + std::to_string(kCount));
     up_ = true;
-    const std::string security = o.out + "/security";
-    if (!std::filesystem::exists(security + "/ca.pem")) run_or_throw(deploy_file("security/make-security.sh") + " " + security);
     std::string peers;
     for (int i = 1; i <= kCount; ++i) peers += (i > 1 ? "," : "") + address(i);
-    // Every process below inherits these: one loop, secured across its hosts, UDP only.
-    setenv("TTVLA_SECURITY_DIR", std::filesystem::absolute(security).c_str(), 1);
+    // Every process below inherits these: one loop across its hosts, UDP only, secured unless
+    // --open (the control: the same loop without DDS Security).
+    if (o.open) {
+      unsetenv("TTVLA_SECURITY_DIR");
+      setenv("TTVLA_INSECURE", "1", 1);
+    } else {
+      const std::string security = o.out + "/security";
+      if (!std::filesystem::exists(security + "/ca.pem")) run_or_throw(deploy_file("security/make-security.sh") + " " + security);
+      setenv("TTVLA_SECURITY_DIR", std::filesystem::absolute(security).c_str(), 1);
+      unsetenv("TTVLA_INSECURE");
+    }
     setenv("TTVLA_PEERS", peers.c_str(), 1);
     setenv("TTVLA_PARTICIPANT_PROFILE", "ttvla_participant_udp", 1);
     unsetenv("ROS_DISCOVERY_SERVER");
-    unsetenv("TTVLA_INSECURE");
     if (!std::getenv("TTVLA_DOMAIN")) setenv("TTVLA_DOMAIN", "7", 1);  // the hosts are the run's own
   }
   ~NamespaceHosts() {
@@ -150,6 +156,7 @@ void run_soak(const SoakOptions& o) {
   if (o.episodes <= 0) throw std::invalid_argument("--episodes must be > 0");
   if (!(o.kill_min_s > 0 && o.kill_max_s >= o.kill_min_s))
     throw std::invalid_argument("--kill-min-s and --kill-max-s: need 0 < min <= max");
+  if (o.open && !o.hosts) throw std::invalid_argument("--open goes with --hosts");
   if (o.hosts && !(o.down_min_s > 0 && o.down_max_s >= o.down_min_s))
     throw std::invalid_argument("--down-min-s and --down-max-s: need 0 < min <= max");
   std::filesystem::create_directories(o.out);
@@ -305,6 +312,7 @@ void add_soak_command(CLI::App& app) {
   cmd->add_flag("--resume", o->resume, "continue the soak on record in --out");
   cmd->add_flag("--hosts", o->hosts,
                 "the loop across network-namespace hosts, secured; the chaos takes a host's link down (root)");
+  cmd->add_flag("--open", o->open, "--hosts without DDS Security (TTVLA_INSECURE=1): the control");
   cmd->add_option("--down-min-s", o->down_min_s, "--hosts: shortest link down")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--down-max-s", o->down_max_s, "--hosts: longest link down")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->callback([o] {

@@ -125,11 +125,11 @@ NetworkScope resolve_network_scope(const NetworkEnvironment& env) {
     }
     if (peers_remote) remote.push_back("TTVLA_PEERS=" + env.peers);
   }
-  if (env.network == "local" && remote.size() > 0)
+  if (env.network == "local" && !remote.empty())
     throw DdsError("TTVLA_NETWORK=local contradicts " + remote.front() + ", which is another host");
 
   // Fast DDS 2.9's discovery server takes no DDS Security, so secured participants never
-  // authenticate through it (measured: tests/system/test_multi_host.cpp's services waited 120 s).
+  // authenticate through it (tried on the multi-host test's hosts: they had not met after 120 s).
   if (scope.secured && !env.discovery_server.empty())
     throw DdsError("ROS_DISCOVERY_SERVER=" + env.discovery_server +
                    " with TTVLA_SECURITY_DIR: secured participants cannot discover each other through a discovery "
