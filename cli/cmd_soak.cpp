@@ -79,7 +79,7 @@ class NamespaceHosts {
  public:
   static constexpr int kSim = 1, kInference = 2, kReward = 3, kLearner = 4, kEval = 5, kCount = 5;
 
-  NamespaceHosts(const SoakOptions& o) : prefix_("soak" + std::to_string(::getpid() % 100000)), out_(o.out) {
+  explicit NamespaceHosts(const SoakOptions& o) : prefix_("soak" + std::to_string(::getpid() % 100000)), out_(o.out) {
     if (::geteuid() != 0) throw std::runtime_error("soak --hosts makes network namespaces: run it as root");
     script_ = deploy_file("netns-hosts.sh");
     std::system((script_ + " down " + prefix_ + " " + std::to_string(kCount) + " >/dev/null 2>&1").c_str());

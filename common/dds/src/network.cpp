@@ -21,6 +21,8 @@ namespace ttvla::dds {
 
 namespace {
 
+constexpr int32_t kAcrossHostsLeaseS = 10;
+
 std::string env_or_empty(const char* name) {
   const char* value = std::getenv(name);
   return value ? std::string(value) : std::string();
@@ -186,6 +188,15 @@ void apply_network_scope(const NetworkScope& scope, const std::string& name,
       IPLocator::setIPv4(peer, address);
       qos.wire_protocol().builtin.initialPeersList.push_back(peer);
     }
+  }
+  // Across hosts a link can drop for seconds. With the profiles' 3 s lease such an outage can
+  // end the lease on one side only; secured, that side then authenticates the other anew and
+  // the pair stayed unmatched for good in 3 of 4 soaks across namespace hosts, against 0 of 1
+  // with 10 s (docs/RELIABILITY.md, "Across hosts, links cut"). A dead service across hosts is
+  // noticed 10 s on instead of 3.
+  if (scope.across_hosts) {
+    auto& lease = qos.wire_protocol().builtin.discovery_config.leaseDuration;
+    if (lease.seconds < kAcrossHostsLeaseS) lease = eprosima::fastrtps::Duration_t(kAcrossHostsLeaseS, 0);
   }
   if (scope.across_hosts && !scope.secured)
     spdlog::warn("dds: participant '{}' reaches other hosts ({}) WITHOUT DDS Security (TTVLA_INSECURE=1): any host "

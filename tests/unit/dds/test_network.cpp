@@ -121,6 +121,11 @@ TEST(NetworkScope, PeersBecomeInitialPeersOnEveryInterface) {
                     std::to_string(locator.address[14]) + "." + std::to_string(locator.address[15]));
   }
   EXPECT_EQ(peers, (std::vector<std::string>{"10.0.0.2", "127.0.0.1"}));
+  // Across hosts a few seconds of link down must not end the lease (3 s in the profile).
+  EXPECT_EQ(qos.wire_protocol().builtin.discovery_config.leaseDuration.seconds, 10);
+  auto local = profile_qos();
+  apply_network_scope(resolve_network_scope({}), "test", local);
+  EXPECT_EQ(local.wire_protocol().builtin.discovery_config.leaseDuration.seconds, 3);
 }
 
 // Secured, discovery comes in on one UDP unicast port (one receiving thread), announced to

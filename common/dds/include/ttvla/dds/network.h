@@ -52,7 +52,9 @@ NetworkScope resolve_network_scope(const NetworkEnvironment& env);
 // participants of that host. A secured participant (unless TTVLA_NETWORK=hosts without peers)
 // takes discovery on one UDP unicast port, announcing itself to its peers and to loopback: Fast
 // DDS 2.9.1 can leave a security handshake hanging when participants are met at once on several
-// channels (docs/RELIABILITY.md). Logs a warning for `name` when across hosts without security.
+// channels (docs/RELIABILITY.md). Across hosts the participant lease is at least 10 s (3 s in the
+// profiles), so that a link down for seconds does not end it. Logs a warning for `name` when
+// across hosts without security.
 void apply_network_scope(const NetworkScope& scope, const std::string& name,
                          eprosima::fastdds::dds::DomainParticipantQos& qos);
 
