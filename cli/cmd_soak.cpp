@@ -59,6 +59,10 @@ struct SoakOptions {
   double down_min_s = 2, down_max_s = 5;
 };
 
+Clock::time_point after(Clock::time_point t, double seconds) {
+  return t + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+}
+
 // A process's resident memory, sampled once a second over its life.
 struct RssTrace {
   std::string name;
@@ -82,7 +86,7 @@ class NamespaceHosts {
   explicit NamespaceHosts(const SoakOptions& o) : prefix_("soak" + std::to_string(::getpid() % 100000)), out_(o.out) {
     if (::geteuid() != 0) throw std::runtime_error("soak --hosts makes network namespaces: run it as root");
     script_ = deploy_file("netns-hosts.sh");
-    std::system((script_ + " down " + prefix_ + " " + std::to_string(kCount) + " >/dev/null 2>&1").c_str());
+    down();  // whatever an earlier soak of this pid left
     run_or_throw(script_ + " up " + prefix_ + " " + std::to_string(kCount));
     up_ = true;
     std::string peers;
@@ -105,7 +109,7 @@ class NamespaceHosts {
   }
   ~NamespaceHosts() {
     for (auto& [host, service] : services_) service.process.reset();  // SIGTERM and reap first
-    if (up_) std::system((script_ + " down " + prefix_ + " " + std::to_string(kCount) + " >/dev/null 2>&1").c_str());
+    if (up_) down();
   }
 
   static std::string address(int host) { return "10.66.0." + std::to_string(host); }
@@ -142,6 +146,7 @@ class NamespaceHosts {
     std::vector<std::string> args;
     std::unique_ptr<ChildProcess> process;
   };
+  void down() { std::system((script_ + " down " + prefix_ + " " + std::to_string(kCount) + " >/dev/null 2>&1").c_str()); }
   void restart(int host) {
     Service& s = services_[host];
     s.process = start(host, executable_dir() + "/" + s.name, s.args, s.name);
@@ -169,7 +174,8 @@ void run_soak(const SoakOptions& o) {
     args.insert(args.end(), {"--weights", o.weights, "--estimator", o.estimator, "--restarts", "100"});
   }
   if (o.resume) args.push_back("--resume");
-  const std::string eval_log = o.out + "/eval.log";
+  // --hosts: the eval's log sits with the services' (it starts none of its own there).
+  const std::string eval_log = o.out + (o.hosts ? "/logs/eval.log" : "/eval.log");
   std::unique_ptr<NamespaceHosts> hosts;
   std::unique_ptr<ChildProcess> eval;
   if (o.hosts) {
@@ -180,8 +186,8 @@ void run_soak(const SoakOptions& o) {
     hosts->start_service_on(NamespaceHosts::kLearner, "ttvla-learner", {});
     eval = hosts->start(NamespaceHosts::kEval, executable_dir() + "/ttvla", args, "eval");
     std::fprintf(stderr, "soak: %d episodes across %d namespace hosts, a host's link down every %g to %g s for %g to %g s; "
-                 "the eval's log: %s/logs/eval.log\n", o.episodes, NamespaceHosts::kCount, o.kill_min_s, o.kill_max_s,
-                 o.down_min_s, o.down_max_s, o.out.c_str());
+                 "the eval's log: %s\n", o.episodes, NamespaceHosts::kCount, o.kill_min_s, o.kill_max_s,
+                 o.down_min_s, o.down_max_s, eval_log.c_str());
   } else {
     eval = start_service(executable_dir() + "/ttvla", args, eval_log);
     std::fprintf(stderr, "soak: %d episodes, a service killed every %g to %g s; the eval's log: %s\n", o.episodes,
@@ -190,8 +196,7 @@ void run_soak(const SoakOptions& o) {
 
   Rng chaos(o.chaos_seed);
   const auto start = Clock::now();
-  auto next_kill = start + std::chrono::duration_cast<Clock::duration>(
-                               std::chrono::duration<double>(chaos.uniform(o.kill_min_s, o.kill_max_s)));
+  auto next_kill = after(start, chaos.uniform(o.kill_min_s, o.kill_max_s));
   auto next_sample = start;
   std::map<pid_t, RssTrace> rss;
   nlohmann::json kills = nlohmann::json::array();
@@ -216,30 +221,26 @@ void run_soak(const SoakOptions& o) {
       }
       next_sample += std::chrono::seconds(1);
     }
-    if (now >= next_kill && hosts) {
-      if (!down_host) {
+    if (now >= next_kill) {
+      const double at_s = std::chrono::duration<double>(now - start).count();
+      if (hosts && !down_host) {
         down_host = 1 + static_cast<int>(chaos.next_u32() % NamespaceHosts::kCount);
         const double down_s = chaos.uniform(o.down_min_s, o.down_max_s);
         hosts->set_link(down_host, false);
-        up_at = now + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(down_s));
-        const double at_s = std::chrono::duration<double>(now - start).count();
+        up_at = after(now, down_s);
         kills.push_back({{"at_s", at_s}, {"host", hosts->host_name(down_host)}, {"down_s", down_s}});
         std::fprintf(stderr, "soak: %.0f s: %s's link down for %.1f s\n", at_s, hosts->host_name(down_host).c_str(), down_s);
-      }
-      next_kill = now + std::chrono::duration_cast<Clock::duration>(
-                            std::chrono::duration<double>(chaos.uniform(o.kill_min_s, o.kill_max_s)));
-    } else if (now >= next_kill) {
-      const std::vector<ServiceProcess> services = services_of(parent);
-      if (!services.empty()) {
-        const ServiceProcess& victim = services[chaos.next_u32() % services.size()];
-        if (::kill(victim.pid, SIGKILL) == 0) {
-          const double at_s = std::chrono::duration<double>(now - start).count();
-          kills.push_back({{"at_s", at_s}, {"service", victim.name}, {"pid", victim.pid}});
-          std::fprintf(stderr, "soak: %.0f s: killed %s (pid %d)\n", at_s, victim.name.c_str(), victim.pid);
+      } else if (!hosts) {
+        const std::vector<ServiceProcess> services = services_of(parent);
+        if (!services.empty()) {
+          const ServiceProcess& victim = services[chaos.next_u32() % services.size()];
+          if (::kill(victim.pid, SIGKILL) == 0) {
+            kills.push_back({{"at_s", at_s}, {"service", victim.name}, {"pid", victim.pid}});
+            std::fprintf(stderr, "soak: %.0f s: killed %s (pid %d)\n", at_s, victim.name.c_str(), victim.pid);
+          }
         }
       }
-      next_kill = now + std::chrono::duration_cast<Clock::duration>(
-                            std::chrono::duration<double>(chaos.uniform(o.kill_min_s, o.kill_max_s)));
+      next_kill = after(now, chaos.uniform(o.kill_min_s, o.kill_max_s));
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
@@ -261,7 +262,7 @@ void run_soak(const SoakOptions& o) {
   }
   int duplicates = 0;
   for (const auto& [key, n] : recorded) duplicates += n - 1;
-  std::ifstream log(o.hosts ? o.out + "/logs/eval.log" : eval_log);
+  std::ifstream log(eval_log);
   int retried = 0;
   for (std::string line; std::getline(log, line);)
     if (line.find("running it again (retry") != std::string::npos) ++retried;
