@@ -15,6 +15,7 @@
 #include <filesystem>
 #include <memory>
 
+#include "participant_impl.h"
 #include "ttvla/dds/participant.h"
 
 namespace ttvla::dds {
@@ -22,11 +23,6 @@ namespace ttvla::dds {
 namespace {
 
 constexpr int32_t kAcrossHostsLeaseS = 10;
-
-std::string env_or_empty(const char* name) {
-  const char* value = std::getenv(name);
-  return value ? std::string(value) : std::string();
-}
 
 std::vector<std::string> split(const std::string& text, char separator) {
   std::vector<std::string> parts;

@@ -22,15 +22,6 @@ namespace ttvla::dds {
 using eprosima::fastdds::dds::DomainParticipantFactory;
 using eprosima::fastrtps::types::ReturnCode_t;
 
-namespace {
-
-std::string env_or_empty(const char* name) {
-  const char* value = std::getenv(name);
-  return value ? std::string(value) : std::string();
-}
-
-}  // namespace
-
 std::string default_profiles_file() {
   if (auto file = env_or_empty("TTVLA_PROFILES"); !file.empty()) return file;
   if (auto dir = env_or_empty("TTVLA_DEPLOY"); !dir.empty()) return dir + "/ttvla_profiles.xml";

@@ -10,11 +10,18 @@
 #include <fastdds/dds/topic/TypeSupport.hpp>
 #include <fastdds/rtps/common/Guid.h>
 
+#include <cstdlib>
 #include <map>
 #include <mutex>
 #include <string>
 
 namespace ttvla::dds {
+
+// $name, or "" when unset.
+inline std::string env_or_empty(const char* name) {
+  const char* value = std::getenv(name);
+  return value ? std::string(value) : std::string();
+}
 
 struct Participant::Impl {
   eprosima::fastdds::dds::DomainParticipant* participant = nullptr;
