@@ -1,13 +1,15 @@
 // ttvla_dds between separate processes (this test and a spawned `ttvla-dds-latency --echo`):
 // a full camera frame crosses byte-exactly in both directions, a peer killed with SIGKILL is
 // noticed within the 3 s participant lease and its /dev/shm leftovers can be removed, and the
-// latency probe returns every frame intact.
+// latency probe returns every frame intact; the discovery listing sees the echo's endpoints,
+// also through a Discovery Server.
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -20,6 +22,7 @@
 #include "ttvla/common/rng.h"
 #include "ttvla/dds/endpoint.h"
 #include "ttvla/dds/latency.h"
+#include "ttvla/dds/raw.h"
 #include "ttvla/dds/shm.h"
 #include "../support/domain.h"
 
@@ -244,4 +247,27 @@ TEST_F(DdsProcesses, CleaningAfterAPeerExitedLeavesItsSuccessorReachable) {
   EXPECT_TRUE(ping.wait_for_matched(1, 15s)) << "the successor of an exited peer never heard us";
   ASSERT_TRUE(ping.write(stop_marker()));
   EXPECT_EQ(second.wait(10s), 0);
+}
+
+// `ttvla topic list` through a Discovery Server: a plain client hears only of the endpoints its
+// own endpoints match, and the listing has none; it must still show the echo's two.
+TEST_F(DdsProcesses, EndpointsAreListedAlsoThroughADiscoveryServer) {
+  const std::string server_tool = "/usr/bin/fast-discovery-server";
+  ASSERT_EQ(::access(server_tool.c_str(), X_OK), 0) << server_tool << " is missing (Debian's fastdds-tools)";
+  const std::string port = std::to_string(20000 + ::getpid() % 20000);
+  Process server(server_tool, {"-i", "0", "-l", "127.0.0.1", "-p", port});
+  ::setenv("ROS_DISCOVERY_SERVER", ("127.0.0.1:" + port).c_str(), 1);  // the echo inherits it
+  struct Unset {
+    ~Unset() { ::unsetenv("ROS_DISCOVERY_SERVER"); }
+  } unset;
+  Process echo(tool_, echo_args());
+  std::vector<dds::DiscoveredEndpoint> endpoints;
+  for (int attempt = 0; attempt < 5 && endpoints.size() < 2; ++attempt)
+    endpoints = dds::discover_endpoints(*options_.domain_id, 2s);
+  std::vector<std::string> seen;
+  for (const auto& e : endpoints) seen.push_back(e.topic + (e.is_writer ? " writer" : " reader"));
+  EXPECT_NE(std::find(seen.begin(), seen.end(), std::string(dds::kLatencyPingTopic) + " reader"), seen.end())
+      << ::testing::PrintToString(seen);
+  EXPECT_NE(std::find(seen.begin(), seen.end(), std::string(dds::kLatencyPongTopic) + " writer"), seen.end())
+      << ::testing::PrintToString(seen);
 }

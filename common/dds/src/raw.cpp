@@ -15,6 +15,7 @@
 #include <fastdds/dds/subscriber/SampleInfo.hpp>
 #include <fastdds/dds/subscriber/qos/DataReaderQos.hpp>
 #include <fastdds/dds/topic/TopicDataType.hpp>
+#include <fastdds/rtps/attributes/ServerAttributes.h>
 #include <fastdds/rtps/builtin/data/ParticipantProxyData.h>
 #include <fastdds/rtps/builtin/data/ReaderProxyData.h>
 #include <fastdds/rtps/builtin/data/WriterProxyData.h>
@@ -376,6 +377,14 @@ std::vector<DiscoveredEndpoint> discover_endpoints(uint32_t domain_id, std::chro
     throw DdsError("participant profile '" + participant_profile + "' not found in " + default_profiles_file());
   qos.name("ttvla-topic");
   configure_participant_qos("ttvla-topic", qos);
+  // Through a Discovery Server a client hears of the endpoints its own endpoints match, and this
+  // participant has none: as a super client it is sent every participant's endpoints.
+  if (const std::string servers = env_or_empty("ROS_DISCOVERY_SERVER"); !servers.empty()) {
+    auto& discovery = qos.wire_protocol().builtin.discovery_config;
+    if (!eprosima::fastdds::rtps::load_environment_server_info(servers, discovery.m_DiscoveryServers))
+      throw DdsError("ROS_DISCOVERY_SERVER=" + servers + ": expected ADDR:PORT[;ADDR:PORT...]");
+    discovery.discoveryProtocol = eprosima::fastrtps::rtps::DiscoveryProtocol_t::SUPER_CLIENT;
+  }
   DiscoveryListener listener;
   fdds::DomainParticipant* participant = factory->create_participant(domain_id, qos, &listener, fdds::StatusMask::none());
   if (!participant) throw DdsError("cannot join DDS domain " + std::to_string(domain_id));
