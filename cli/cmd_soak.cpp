@@ -18,7 +18,9 @@
 // (`--services external`), secured as docs/DEPLOY.md says (TTVLA_SECURITY_DIR, TTVLA_PEERS). The
 // chaos then takes a host's link down for --down-min-s to --down-max-s instead of killing;
 // the soak restarts a service that exits all the same (`restarts`, goal 0), and reports
-// `link_downs` in place of `kills`. --open runs the same without DDS Security.
+// `link_downs` in place of `kills`. --open runs the same without DDS Security. --kills adds the
+// SIGKILLs back: each fault, drawn, is a link down or a kill (the soak restarts what it killed:
+// `restarts_after_kills`; `restarts` stays those it did not cause).
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
@@ -31,6 +33,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <thread>
 #include <tuple>
 
@@ -55,7 +58,7 @@ struct SoakOptions {
   std::string out = "out/soak";
   std::string json_path;
   bool resume = false;
-  bool hosts = false, open = false;
+  bool hosts = false, open = false, kills_too = false;
   double down_min_s = 2, down_max_s = 5;
 };
 
@@ -127,16 +130,16 @@ class NamespaceHosts {
     services_[host] = {name, std::move(args), nullptr};
     restart(host);
   }
-  // Restarts every service that exited; returns how many.
-  int restart_exited() {
-    int n = 0;
+  // Restarts every service that exited; returns the pids that had exited.
+  std::vector<pid_t> restart_exited() {
+    std::vector<pid_t> exited;
     for (auto& [host, service] : services_)
       if (!service.process->running()) {
         std::fprintf(stderr, "soak: %s %s; restarting it\n", service.name.c_str(), service.process->exit_description().c_str());
+        exited.push_back(service.process->pid());
         restart(host);
-        ++n;
       }
-    return n;
+    return exited;
   }
   void set_link(int host, bool up) { run_or_throw("ip -n " + host_name(host) + " link set eth0 " + (up ? "up" : "down")); }
 
@@ -162,6 +165,7 @@ void run_soak(const SoakOptions& o) {
   if (!(o.kill_min_s > 0 && o.kill_max_s >= o.kill_min_s))
     throw std::invalid_argument("--kill-min-s and --kill-max-s: need 0 < min <= max");
   if (o.open && !o.hosts) throw std::invalid_argument("--open goes with --hosts");
+  if (o.kills_too && !o.hosts) throw std::invalid_argument("--kills goes with --hosts (without it the soak only kills)");
   if (o.hosts && !(o.down_min_s > 0 && o.down_max_s >= o.down_min_s))
     throw std::invalid_argument("--down-min-s and --down-max-s: need 0 < min <= max");
   std::filesystem::create_directories(o.out);
@@ -185,9 +189,9 @@ void run_soak(const SoakOptions& o) {
     hosts->start_service_on(NamespaceHosts::kReward, "ttvla-reward", {"--estimator", o.estimator});
     hosts->start_service_on(NamespaceHosts::kLearner, "ttvla-learner", {});
     eval = hosts->start(NamespaceHosts::kEval, executable_dir() + "/ttvla", args, "eval");
-    std::fprintf(stderr, "soak: %d episodes across %d namespace hosts, a host's link down every %g to %g s for %g to %g s; "
-                 "the eval's log: %s\n", o.episodes, NamespaceHosts::kCount, o.kill_min_s, o.kill_max_s,
-                 o.down_min_s, o.down_max_s, eval_log.c_str());
+    std::fprintf(stderr, "soak: %d episodes across %d namespace hosts, a host's link down%s every %g to %g s for %g to %g s; "
+                 "the eval's log: %s\n", o.episodes, NamespaceHosts::kCount, o.kills_too ? " or a service killed" : "",
+                 o.kill_min_s, o.kill_max_s, o.down_min_s, o.down_max_s, eval_log.c_str());
   } else {
     eval = start_service(executable_dir() + "/ttvla", args, eval_log);
     std::fprintf(stderr, "soak: %d episodes, a service killed every %g to %g s; the eval's log: %s\n", o.episodes,
@@ -199,15 +203,17 @@ void run_soak(const SoakOptions& o) {
   auto next_kill = after(start, chaos.uniform(o.kill_min_s, o.kill_max_s));
   auto next_sample = start;
   std::map<pid_t, RssTrace> rss;
-  nlohmann::json kills = nlohmann::json::array();
-  int down_host = 0, restarts = 0;  // --hosts: the host whose link is down now (0: none)
+  nlohmann::json kills = nlohmann::json::array(), link_downs = nlohmann::json::array();
+  int down_host = 0;  // --hosts: the host whose link is down now (0: none)
+  std::set<pid_t> killed;
+  int restarts = 0, restarts_after_kills = 0;  // --hosts: of services the soak did not kill, and did
   Clock::time_point up_at;
   // The services are the eval's children, or (--hosts) this process's.
   const pid_t parent = o.hosts ? ::getpid() : eval->pid();
   while (eval->running() && !shutdown_requested()) {
     const auto now = Clock::now();
     if (hosts) {
-      restarts += hosts->restart_exited();
+      for (const pid_t pid : hosts->restart_exited()) ++(killed.count(pid) ? restarts_after_kills : restarts);
       if (down_host && now >= up_at) {
         hosts->set_link(down_host, true);
         down_host = 0;
@@ -223,18 +229,21 @@ void run_soak(const SoakOptions& o) {
     }
     if (now >= next_kill) {
       const double at_s = std::chrono::duration<double>(now - start).count();
-      if (hosts && !down_host) {
+      // --hosts --kills draws the kind of fault; without --kills the draws are those of before.
+      const bool link_down = hosts && !down_host && !(o.kills_too && chaos.next_u32() % 2 == 1);
+      if (link_down) {
         down_host = 1 + static_cast<int>(chaos.next_u32() % NamespaceHosts::kCount);
         const double down_s = chaos.uniform(o.down_min_s, o.down_max_s);
         hosts->set_link(down_host, false);
         up_at = after(now, down_s);
-        kills.push_back({{"at_s", at_s}, {"host", hosts->host_name(down_host)}, {"down_s", down_s}});
+        link_downs.push_back({{"at_s", at_s}, {"host", hosts->host_name(down_host)}, {"down_s", down_s}});
         std::fprintf(stderr, "soak: %.0f s: %s's link down for %.1f s\n", at_s, hosts->host_name(down_host).c_str(), down_s);
-      } else if (!hosts) {
+      } else if (!hosts || o.kills_too) {
         const std::vector<ServiceProcess> services = services_of(parent);
         if (!services.empty()) {
           const ServiceProcess& victim = services[chaos.next_u32() % services.size()];
           if (::kill(victim.pid, SIGKILL) == 0) {
+            killed.insert(victim.pid);
             kills.push_back({{"at_s", at_s}, {"service", victim.name}, {"pid", victim.pid}});
             std::fprintf(stderr, "soak: %.0f s: killed %s (pid %d)\n", at_s, victim.name.c_str(), victim.pid);
           }
@@ -277,8 +286,9 @@ void run_soak(const SoakOptions& o) {
   j["lost"] = o.episodes - static_cast<int>(finished.size());
   j["duplicate_records"] = duplicates;
   j["retried"] = retried;
-  j[o.hosts ? "link_downs" : "kills"] = kills;
-  if (o.hosts) j["restarts"] = restarts;
+  if (!o.hosts || o.kills_too) j["kills"] = kills;
+  if (o.hosts) j["link_downs"] = link_downs, j["restarts"] = restarts;
+  if (o.kills_too) j["restarts_after_kills"] = restarts_after_kills;
   // Per service, the process that lived longest (the others were killed young).
   std::map<std::string, const RssTrace*> longest;
   for (const auto& [pid, t] : rss)
@@ -314,6 +324,7 @@ void add_soak_command(CLI::App& app) {
   cmd->add_flag("--hosts", o->hosts,
                 "the loop across network-namespace hosts, secured; the chaos takes a host's link down (root)");
   cmd->add_flag("--open", o->open, "--hosts without DDS Security (TTVLA_INSECURE=1): the control");
+  cmd->add_flag("--kills", o->kills_too, "--hosts: each fault is, drawn, a link down or a service SIGKILLed");
   cmd->add_option("--down-min-s", o->down_min_s, "--hosts: shortest link down")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--down-max-s", o->down_max_s, "--hosts: longest link down")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->callback([o] {
