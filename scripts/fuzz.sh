@@ -41,6 +41,11 @@ logs=build-fuzz/fuzz-campaign
 mkdir -p build-fuzz/fuzz-findings "$logs"
 "$bin/ttvla-fuzz-seeds" "$data/seeds"
 
+# ASan keeps every distinct allocation stack for its reports; yaml-cpp's recursive parser makes new
+# ones at each nesting depth, and fuzz_yaml grew by about 1 MB a thousand inputs toward the 2 GiB
+# limit. Long runs keep none (a finding's own stack stays whole; rerun its input for the rest).
+export ASAN_OPTIONS="${ASAN_OPTIONS:-malloc_context_size=0}"
+
 run_target() {
   local t="$1" start end status=0
   start=$(date +%s)
