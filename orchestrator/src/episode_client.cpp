@@ -25,6 +25,14 @@ EpisodeClient::EpisodeClient(uint32_t domain)
       // episode for one it already ran.
       next_id_((static_cast<uint64_t>(std::time(nullptr)) << 20) + 1) {}
 
+std::set<dds::GuidPrefix> EpisodeClient::peers() const {
+  std::set<dds::GuidPrefix> out;
+  for (const auto& list : {commands_.matched_participants(), statuses_.matched_participants(),
+                           progress_.matched_participants(), actions_.matched_participants()})
+    out.insert(list.begin(), list.end());
+  return out;
+}
+
 EpisodeOutcome EpisodeClient::run(const EpisodeSpec& spec, const std::function<std::string()>& check_services) {
   EpisodeOutcome out;
   EpisodeRecord& rec = out.record;
@@ -60,12 +68,28 @@ EpisodeOutcome EpisodeClient::run(const EpisodeSpec& spec, const std::function<s
       out.actions.last_step = std::max<int64_t>(out.actions.last_step, action.step());
     }
   };
+  // Who is there as it begins. One that leaves is not looked for: a service that died and was
+  // not replaced shows as the sim's wait for an action or as a shortfall of the next warm-up.
+  const std::set<dds::GuidPrefix> peers_at_start = peers();
+  auto joined = [&]() -> std::string {
+    size_t n = 0;
+    for (const auto& p : peers())
+      n += !peers_at_start.count(p);
+    return n == 0 ? "" : std::to_string(n) + " participant" + (n > 1 ? "s" : "") + " joined the loop (a service restarted?)";
+  };
   if (!commands_.write(c)) throw std::runtime_error("could not publish the episode command");
   msg::EpisodeStatus s;
   bool done = false;
+  auto next_peer_check = started;
   while (!done) {
-    if (const std::string restarted = check_services(); !restarted.empty()) {
-      out.disruption = restarted + " died during the episode";
+    std::string disrupted;
+    if (const std::string restarted = check_services(); !restarted.empty()) disrupted = restarted + " died";
+    if (disrupted.empty() && Clock::now() >= next_peer_check) {
+      disrupted = joined();
+      next_peer_check = Clock::now() + std::chrono::milliseconds(200);
+    }
+    if (!disrupted.empty()) {
+      out.disruption = disrupted + " during the episode";
       c.kind(msg::STOP);  // the sim ends it between two steps
       if (!commands_.write(c)) std::fprintf(stderr, "could not publish the STOP of the disrupted episode\n");
       rec.reason = out.disruption;

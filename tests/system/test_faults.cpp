@@ -1,6 +1,7 @@
 // Faults during a run: `ttvla eval` restarts a local service that died and runs the episode it
 // disrupted again; the inference service keeps its last adapter when the learner dies, and says
-// so; no finished episode is lost.
+// so; with services that others run, a sim restarted mid-episode makes the eval run the episode
+// again; no finished episode is lost.
 #include <gtest/gtest.h>
 
 #include <signal.h>
@@ -120,6 +121,44 @@ TEST_F(Faults, KilledLearnerLeavesTheInferenceActingWithItsLastAdapter) {
   EXPECT_NE(log.find("ttvla-learner died during the episode; running it again"), std::string::npos) << log;
   expect_every_episode_finished(2);
   EXPECT_EQ(count(read_file(out() + "/logs/ttvla-learner.log"), "ready on domain"), 2u);
+}
+
+// --services external: the test, not the eval, runs the services, and restarts the sim it
+// killed. The restarted sim takes the episode's command again and would run it from step 0 to a
+// clean-looking finish, with the adapter already trained on the first part; the eval sees a
+// participant join during the episode and runs it again instead.
+TEST_F(Faults, ASimRestartedByOthersMidEpisodeMakesTheEvalRunItAgain) {
+  using ttvla::testing::Service;
+  const std::string logs = (dir_ / "logs").string();
+  std::filesystem::create_directories(logs);
+  auto sim = std::make_unique<Service>("ttvla-sim", std::vector<std::string>{}, logs + "/sim.log");
+  Service inference("ttvla-inference", {}, logs + "/inference.log");
+  Service reward("ttvla-reward", {"--estimator", "oracle"}, logs + "/reward.log");
+  Service learner("ttvla-learner", {}, logs + "/learner.log");
+  eval_ = std::make_unique<Service>(
+      "ttvla", std::vector<std::string>{"eval", "--services", "external", "--policy", "vla", "--arms", "ttvla", "--suite",
+                                        "training", "--trials", "2", "--horizon", "40", "--out", out()},
+      (dir_ / "eval.log").string());
+  const auto deadline = std::chrono::steady_clock::now() + 90s;
+  const std::regex warmed_up("warm-up episode ([0-9]+) of [0-9]+: the whole loop answered");
+  std::smatch m;
+  std::string log;
+  while (!std::regex_search(log = eval_->log(), m, warmed_up) && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(20ms);
+  ASSERT_FALSE(m.empty()) << log;
+  const size_t warmups = std::stoul(m[1].str());
+  while (count(sim->log(), ": task training seed") < warmups + 1 && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(20ms);
+  std::this_thread::sleep_for(300ms);  // a few steps into the first recorded episode
+  ASSERT_EQ(kill(sim->pid(), SIGKILL), 0);
+  sim->wait_exit(5s);
+  sim = std::make_unique<Service>("ttvla-sim", std::vector<std::string>{}, logs + "/sim-restarted.log");
+  ASSERT_EQ(eval_->wait_exit(120s), 0) << eval_->log();
+  log = eval_->log();
+  EXPECT_NE(log.find("joined the loop (a service restarted?) during the episode; running it again (retry 1 of"),
+            std::string::npos)
+      << log;
+  expect_every_episode_finished(2);
 }
 
 }  // namespace

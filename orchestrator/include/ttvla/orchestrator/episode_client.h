@@ -1,11 +1,15 @@
 // The episode client of `ttvla eval`: the evaluator's side of the episode protocol
 // (docs/ARCHITECTURE.md). It publishes an EpisodeCommand START, waits for the sim's final
 // EpisodeStatus, and keeps what it hears of the episode's progress and actions; a disruption
-// (a service that died and was restarted) ends the episode with a STOP.
+// (a service that died and was restarted) ends the episode with a STOP. A participant that joins
+// the loop during an episode is one too: services that others run (--services external) are
+// restarted where the evaluator cannot see it, and a restarted sim would run the episode again
+// from its command, a restarted learner from an empty adapter.
 #pragma once
 
 #include <cstdint>
 #include <functional>
+#include <set>
 #include <string>
 
 #include "ttvla/dds/endpoint.h"
@@ -43,8 +47,13 @@ class EpisodeClient {
   size_t progress_writers() const { return progress_.matched(); }
   size_t action_writers() const { return actions_.matched(); }
 
+  // The participants across this client's endpoints: readers of its commands, writers of what it
+  // reads. A recorder reading the commands counts too (joining mid-episode, it costs a retry).
+  std::set<dds::GuidPrefix> peers() const;
+
   // Runs one episode. `check_services` is called while it waits; a non-empty answer (the names of
-  // services it restarted) ends the episode as disrupted. Throws std::runtime_error when the
+  // services it restarted) ends the episode as disrupted, as does a peer that was not there when
+  // the episode began. Throws std::runtime_error when the
   // command cannot be published or a shutdown was requested.
   EpisodeOutcome run(const EpisodeSpec& spec, const std::function<std::string()>& check_services);
 
