@@ -53,8 +53,8 @@ class EpisodeClient {
 
   // Runs one episode. `check_services` is called while it waits; a non-empty answer (the names of
   // services it restarted) ends the episode as disrupted, as does a peer that was not there when
-  // the episode began. Throws std::runtime_error when the
-  // command cannot be published or a shutdown was requested.
+  // the episode began. Throws std::runtime_error when the command cannot be published or a
+  // shutdown was requested.
   EpisodeOutcome run(const EpisodeSpec& spec, const std::function<std::string()>& check_services);
 
  private:
