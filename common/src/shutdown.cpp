@@ -95,6 +95,17 @@ void request_shutdown() {
 
 int shutdown_signal() { return g_signal.load(); }
 
+namespace {
+std::atomic<int> g_exit_status{0};
+}  // namespace
+
+void request_exit(int status) {
+  g_exit_status.store(status);
+  request_shutdown();
+}
+
+int exit_status() { return g_exit_status.load(); }
+
 int shutdown_fd() {
   ensure_pipe();
   return g_pipe[0];
@@ -117,6 +128,7 @@ void reset_shutdown_for_testing() {
   while (::read(g_pipe[0], buffer, sizeof buffer) > 0) {
   }
   g_signal.store(0);
+  g_exit_status.store(0);
   g_requested.store(false);
 }
 

@@ -56,5 +56,5 @@ int main(int argc, char** argv) {
     spdlog::error("{}", e.what());
     return 2;
   }
-  return 0;
+  return ttvla::exit_status();  // 0, or a fault only a new process mends (common/shutdown.h)
 }

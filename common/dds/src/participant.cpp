@@ -1,8 +1,11 @@
 // Participant: XML profile loading, domain/partition resolution and the DDS entity lifetime.
 #include "participant_impl.h"
+#include "reauthentication.h"
+#include "ttvla/common/shutdown.h"
 #include "ttvla/dds/network.h"
 
 #include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/domain/DomainParticipantListener.hpp>
 #include <fastdds/dds/domain/qos/DomainParticipantQos.hpp>
 #include <fastdds/dds/log/Log.hpp>
 #include <fastdds/dds/publisher/qos/PublisherQos.hpp>
@@ -10,12 +13,14 @@
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <condition_variable>
 #include <cstdlib>
 #include <filesystem>
 #include <iomanip>
 #include <regex>
 #include <set>
 #include <sstream>
+#include <thread>
 
 namespace ttvla::dds {
 
@@ -64,6 +69,93 @@ uint32_t domain_id_from_env(uint32_t fallback) {
   return static_cast<uint32_t>(value);
 }
 
+// A secured participant's listener: its discovery and authentication callbacks feed a
+// ReauthenticationWatch, which a thread of its own checks once a second while it watches a peer.
+// A peer stuck unauthenticated makes the process exit with kExitStatus (EX_TEMPFAIL).
+class SecuredPeers : public eprosima::fastdds::dds::DomainParticipantListener {
+ public:
+  static constexpr int kExitStatus = 75;
+
+  SecuredPeers(std::string name, std::chrono::seconds timeout)
+      : name_(std::move(name)), timeout_(timeout), watch_(timeout), thread_([this] { check(); }) {}
+  ~SecuredPeers() override {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      done_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+
+  void on_participant_discovery(eprosima::fastdds::dds::DomainParticipant*,
+                                eprosima::fastrtps::rtps::ParticipantDiscoveryInfo&& info) override {
+    using Info = eprosima::fastrtps::rtps::ParticipantDiscoveryInfo;
+    const GuidPrefix peer = to_guid_prefix(info.info.m_guid.guidPrefix);
+    std::lock_guard<std::mutex> lock(mutex_);
+    switch (info.status) {
+      case Info::DROPPED_PARTICIPANT:
+        watch_.dropped(peer);
+        spdlog::info("dds: participant '{}': peer {} ({}) dropped at the end of its lease", name_, to_string(peer),
+                     info.info.m_participantName.to_string());
+        break;
+      case Info::DISCOVERED_PARTICIPANT: watch_.discovered(peer, ReauthenticationWatch::Clock::now()); break;
+      case Info::REMOVED_PARTICIPANT: watch_.removed(peer); break;
+      default: break;
+    }
+    wake_.notify_all();
+  }
+  void onParticipantAuthentication(eprosima::fastdds::dds::DomainParticipant*,
+                                   eprosima::fastrtps::rtps::ParticipantAuthenticationInfo&& info) override {
+    if (info.status != eprosima::fastrtps::rtps::ParticipantAuthenticationInfo::AUTHORIZED_PARTICIPANT) return;
+    std::lock_guard<std::mutex> lock(mutex_);
+    watch_.authorized(to_guid_prefix(info.guid.guidPrefix));
+  }
+
+ private:
+  void check() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    while (!done_) {
+      if (!watch_.watching()) {
+        wake_.wait(lock, [this] { return done_ || watch_.watching(); });  // no timer while there is nothing to watch
+        continue;
+      }
+      wake_.wait_for(lock, std::chrono::seconds(1));
+      if (const auto peer = watch_.stuck(ReauthenticationWatch::Clock::now())) {
+        spdlog::error("dds: participant '{}': peer {}, dropped at the end of its lease, is back but not authenticated "
+                      "after {} s; Fast DDS 2.9.1 cannot authenticate a pair again when the lease ended on one side "
+                      "only (docs/RELIABILITY.md); exiting with status {} so that the service starts again with a "
+                      "new participant",
+                      name_, to_string(*peer), timeout_.count(), kExitStatus);
+        request_exit(kExitStatus);
+        return;
+      }
+    }
+  }
+
+  const std::string name_;
+  const std::chrono::seconds timeout_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  ReauthenticationWatch watch_;
+  bool done_ = false;
+  std::thread thread_;  // last: started once the rest is made
+};
+
+namespace {
+
+// TTVLA_REAUTHENTICATION_TIMEOUT_S: how long a dropped peer may be back unauthenticated (30 s).
+std::chrono::seconds reauthentication_timeout() {
+  const std::string text = env_or_empty("TTVLA_REAUTHENTICATION_TIMEOUT_S");
+  if (text.empty()) return std::chrono::seconds(30);
+  char* end = nullptr;
+  const long value = std::strtol(text.c_str(), &end, 10);
+  if (end != text.c_str() + text.size() || value <= 0 || value > 3600)
+    throw DdsError("TTVLA_REAUTHENTICATION_TIMEOUT_S='" + text + "' is not a number of seconds in 1..3600");
+  return std::chrono::seconds(value);
+}
+
+}  // namespace
+
 eprosima::fastdds::dds::Topic* Participant::Impl::topic(const std::string& topic_name,
                                                         eprosima::fastdds::dds::TypeSupport type) {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -110,7 +202,11 @@ Participant::Participant(ParticipantOptions options) : impl_(std::make_shared<Im
   impl_->domain_id = options.domain_id ? *options.domain_id : domain_id_from_env(0);
   impl_->partition = options.partition ? *options.partition : env_or_empty("TTVLA_PARTITION");
 
-  impl_->participant = factory->create_participant(impl_->domain_id, qos);
+  // A secured participant watches the peers it dropped (reauthentication.h).
+  if (!env_or_empty("TTVLA_SECURITY_DIR").empty())
+    impl_->secured_peers = std::make_shared<SecuredPeers>(options.name, reauthentication_timeout());
+  impl_->participant = factory->create_participant(impl_->domain_id, qos, impl_->secured_peers.get(),
+                                                   eprosima::fastdds::dds::StatusMask::none());
   if (!impl_->participant)
     throw DdsError("cannot create DDS participant '" + options.name + "' on domain " + std::to_string(impl_->domain_id) +
                    " with profile '" + options.profile + "' (see the Fast DDS errors above)");

@@ -12,6 +12,7 @@
 
 #include <cstdlib>
 #include <map>
+#include <memory>
 #include <mutex>
 #include <string>
 
@@ -23,8 +24,11 @@ inline std::string env_or_empty(const char* name) {
   return value ? std::string(value) : std::string();
 }
 
+class SecuredPeers;  // participant.cpp: the ReauthenticationWatch of a secured participant
+
 struct Participant::Impl {
   eprosima::fastdds::dds::DomainParticipant* participant = nullptr;
+  std::shared_ptr<SecuredPeers> secured_peers;  // its listener; outlives `participant` (~Impl)
   eprosima::fastdds::dds::Publisher* publisher = nullptr;
   eprosima::fastdds::dds::Subscriber* subscriber = nullptr;
   std::string name;

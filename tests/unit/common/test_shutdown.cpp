@@ -84,6 +84,16 @@ TEST_F(Shutdown, ResetClearsTheRequest) {
   EXPECT_FALSE(fd_readable(ttvla::shutdown_fd()));
 }
 
+TEST_F(Shutdown, AnExitRequestCarriesItsStatusAndStopsLikeAnyRequest) {
+  EXPECT_EQ(ttvla::exit_status(), 0);
+  ttvla::request_exit(75);
+  EXPECT_TRUE(ttvla::shutdown_requested());
+  EXPECT_TRUE(fd_readable(ttvla::shutdown_fd()));
+  EXPECT_EQ(ttvla::exit_status(), 75);
+  ttvla::reset_shutdown_for_testing();
+  EXPECT_EQ(ttvla::exit_status(), 0);
+}
+
 TEST_F(Shutdown, SecondSignalEndsTheProcess) {
   const pid_t child = ::fork();
   ASSERT_GE(child, 0);

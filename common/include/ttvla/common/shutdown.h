@@ -36,6 +36,11 @@ void request_shutdown();
 // The signal that requested shutdown (SIGINT, SIGTERM), or 0 (none, or request_shutdown()).
 int shutdown_signal();
 
+// Requests shutdown so that the process exits with `status` (its main returns exit_status()):
+// for a fault that only a new process mends, which its supervisor then starts.
+void request_exit(int status);
+int exit_status();  // 0 unless request_exit() was called
+
 // A file descriptor that becomes readable when shutdown is requested, for poll()/epoll loops.
 // Never read from it. Valid after install_shutdown_handlers() (or any other call here).
 int shutdown_fd();
