@@ -8,6 +8,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <regex>
 #include <set>
 #include <sstream>
@@ -62,25 +63,31 @@ class Faults : public ::testing::Test {
         "ttvla", std::vector<std::string>{"eval", "--policy", "vla", "--arms", "ttvla", "--suite", "training", "--trials",
                                           "2", "--horizon", "40", "--out", out()},
         (dir_ / "eval.log").string());
-    // The eval says how many warm-up episodes it took; the inference service logs each episode
-    // it starts, so the next one after those is the first recorded one.
-    const auto deadline = std::chrono::steady_clock::now() + 60s;
-    const std::regex warmed_up("warm-up episode ([0-9]+) of [0-9]+: the whole loop answered");
-    std::smatch m;
-    std::string log;
-    while (!std::regex_search(log = eval_->log(), m, warmed_up) && std::chrono::steady_clock::now() < deadline)
-      std::this_thread::sleep_for(20ms);
-    const size_t warmups = m.empty() ? 1 : std::stoul(m[1].str());
-    while (count(read_file(out() + "/logs/ttvla-inference.log"), ", lockstep") < warmups + 1 &&
-           std::chrono::steady_clock::now() < deadline)
-      std::this_thread::sleep_for(20ms);
-    std::this_thread::sleep_for(300ms);  // a few steps into it
+    // The inference service logs each episode it starts.
+    wait_into_first_recorded_episode([&] { return read_file(out() + "/logs/ttvla-inference.log"); }, ", lockstep");
     const pid_t pid = child_named(eval_->pid(), victim);
     EXPECT_GT(pid, 0) << victim << " is not a child of the eval";
     if (pid > 0) kill(pid, SIGKILL);
     return eval_->wait_exit(120s);
   }
   std::string out() const { return (dir_ / "eval").string(); }
+
+  // Returns a few steps into the eval's first recorded episode: the eval says how many warm-up
+  // episodes it took, and `service_log` holds `episode_line` once per episode its service began,
+  // so the next one after those is the first recorded one. Within 90 s.
+  void wait_into_first_recorded_episode(const std::function<std::string()>& service_log, const std::string& episode_line) {
+    const auto deadline = std::chrono::steady_clock::now() + 90s;
+    const std::regex warmed_up("warm-up episode ([0-9]+) of [0-9]+: the whole loop answered");
+    std::smatch m;
+    std::string log;
+    while (!std::regex_search(log = eval_->log(), m, warmed_up) && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(20ms);
+    ASSERT_FALSE(m.empty()) << "no warm-up passed within 90 s: " << log;
+    const size_t warmups = std::stoul(m[1].str());
+    while (count(service_log(), episode_line) < warmups + 1 && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(20ms);
+    std::this_thread::sleep_for(300ms);
+  }
 
   // Every episode on record finished, one per seed, none twice.
   void expect_every_episode_finished(size_t episodes) {
@@ -139,22 +146,13 @@ TEST_F(Faults, ASimRestartedByOthersMidEpisodeMakesTheEvalRunItAgain) {
       "ttvla", std::vector<std::string>{"eval", "--services", "external", "--policy", "vla", "--arms", "ttvla", "--suite",
                                         "training", "--trials", "2", "--horizon", "40", "--out", out()},
       (dir_ / "eval.log").string());
-  const auto deadline = std::chrono::steady_clock::now() + 90s;
-  const std::regex warmed_up("warm-up episode ([0-9]+) of [0-9]+: the whole loop answered");
-  std::smatch m;
-  std::string log;
-  while (!std::regex_search(log = eval_->log(), m, warmed_up) && std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(20ms);
-  ASSERT_FALSE(m.empty()) << log;
-  const size_t warmups = std::stoul(m[1].str());
-  while (count(sim->log(), ": task training seed") < warmups + 1 && std::chrono::steady_clock::now() < deadline)
-    std::this_thread::sleep_for(20ms);
-  std::this_thread::sleep_for(300ms);  // a few steps into the first recorded episode
+  wait_into_first_recorded_episode([&] { return sim->log(); }, ": task training seed");
+  ASSERT_FALSE(HasFatalFailure());
   ASSERT_EQ(kill(sim->pid(), SIGKILL), 0);
   sim->wait_exit(5s);
   sim = std::make_unique<Service>("ttvla-sim", std::vector<std::string>{}, logs + "/sim-restarted.log");
   ASSERT_EQ(eval_->wait_exit(120s), 0) << eval_->log();
-  log = eval_->log();
+  const std::string log = eval_->log();
   EXPECT_NE(log.find("joined the loop (a service restarted?) during the episode; running it again (retry 1 of"),
             std::string::npos)
       << log;
