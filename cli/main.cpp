@@ -8,6 +8,7 @@
 
 #include "commands.h"
 #include "ttvla/common/log.h"
+#include "ttvla/common/shutdown.h"
 #include "ttvla/policy/actor.h"
 #include "ttvla/policy/model.h"
 
@@ -59,7 +60,7 @@ int main(int argc, char** argv) {
     return app.exit(e);
   } catch (const std::exception& e) {
     std::fprintf(stderr, "ttvla: error: %s\n", e.what());
-    return 1;
+    return ttvla::exit_status() != 0 ? ttvla::exit_status() : 1;
   }
-  return 0;
+  return ttvla::exit_status();  // 0, or a fault only a new process mends (common/shutdown.h)
 }

@@ -58,13 +58,14 @@ int main(int argc, char** argv) {
   try {
     if (echo) {
       ttvla::dds::run_latency_echo(options, std::chrono::milliseconds(idle_timeout_ms));
-      return 0;
+      return ttvla::exit_status();  // 0, or a fault only a new process mends (common/shutdown.h)
     }
     ttvla::dds::clean_shared_memory();
     if (!external_echo) {
       options.echo_executable = "/proc/self/exe";
     }
     const auto result = ttvla::dds::measure_observation_latency(options);
+    if (ttvla::exit_status() != 0) return ttvla::exit_status();
     const std::string json = result.to_json();
     std::cout << json << std::endl;
     if (!json_file.empty()) std::ofstream(json_file) << json << "\n";
