@@ -254,7 +254,9 @@ TEST_F(DdsProcesses, CleaningAfterAPeerExitedLeavesItsSuccessorReachable) {
 TEST_F(DdsProcesses, EndpointsAreListedAlsoThroughADiscoveryServer) {
   const std::string server_tool = "/usr/bin/fast-discovery-server";
   ASSERT_EQ(::access(server_tool.c_str(), X_OK), 0) << server_tool << " is missing (Debian's fastdds-tools)";
-  const std::string port = std::to_string(20000 + ::getpid() % 20000);
+  // In this test's own domain's block of DDS ports (7400 + 250 x domain), past those its few
+  // participants take: no other test's participants use it.
+  const std::string port = std::to_string(7400 + 250 * *options_.domain_id + 200);
   Process server(server_tool, {"-i", "0", "-l", "127.0.0.1", "-p", port});
   ::setenv("ROS_DISCOVERY_SERVER", ("127.0.0.1:" + port).c_str(), 1);  // the echo inherits it
   struct Unset {
