@@ -200,10 +200,12 @@ void apply_network_scope(const NetworkScope& scope, const std::string& name,
                  name, scope.why);
 }
 
-void configure_participant_qos(const std::string& name, eprosima::fastdds::dds::DomainParticipantQos& qos) {
+bool configure_participant_qos(const std::string& name, eprosima::fastdds::dds::DomainParticipantQos& qos) {
   const NetworkEnvironment environment = NetworkEnvironment::from_env();
   apply_network_scope(resolve_network_scope(environment), name, qos);
-  if (!environment.security_dir.empty()) enable_security(qos, environment.security_dir, name);
+  if (environment.security_dir.empty()) return false;
+  enable_security(qos, environment.security_dir, name);
+  return true;
 }
 
 }  // namespace ttvla::dds

@@ -59,14 +59,24 @@ void load_profiles(const std::string& file_arg) {
   spdlog::debug("dds: loaded profiles from {}", file);
 }
 
-uint32_t domain_id_from_env(uint32_t fallback) {
-  const std::string text = env_or_empty("TTVLA_DOMAIN");
+namespace {
+
+// $name as an integer in [min, max], `fallback` when unset; DdsError naming it and `what` otherwise.
+long env_integer(const char* name, long fallback, long min, long max, const std::string& what) {
+  const std::string text = env_or_empty(name);
   if (text.empty()) return fallback;
   char* end = nullptr;
   const long value = std::strtol(text.c_str(), &end, 10);
-  if (end != text.c_str() + text.size() || value < 0 || value > 232)
-    throw DdsError("TTVLA_DOMAIN='" + text + "' is not a DDS domain id (0..232)");
-  return static_cast<uint32_t>(value);
+  if (end != text.c_str() + text.size() || value < min || value > max)
+    throw DdsError(std::string(name) + "='" + text + "' is not " + what + " (" + std::to_string(min) + ".." +
+                   std::to_string(max) + ")");
+  return value;
+}
+
+}  // namespace
+
+uint32_t domain_id_from_env(uint32_t fallback) {
+  return static_cast<uint32_t>(env_integer("TTVLA_DOMAIN", fallback, 0, 232, "a DDS domain id"));
 }
 
 // A secured participant's listener: its discovery and authentication callbacks feed a
@@ -141,20 +151,10 @@ class SecuredPeers : public eprosima::fastdds::dds::DomainParticipantListener {
   std::thread thread_;  // last: started once the rest is made
 };
 
-namespace {
-
 // TTVLA_REAUTHENTICATION_TIMEOUT_S: how long a dropped peer may be back unauthenticated (30 s).
-std::chrono::seconds reauthentication_timeout() {
-  const std::string text = env_or_empty("TTVLA_REAUTHENTICATION_TIMEOUT_S");
-  if (text.empty()) return std::chrono::seconds(30);
-  char* end = nullptr;
-  const long value = std::strtol(text.c_str(), &end, 10);
-  if (end != text.c_str() + text.size() || value <= 0 || value > 3600)
-    throw DdsError("TTVLA_REAUTHENTICATION_TIMEOUT_S='" + text + "' is not a number of seconds in 1..3600");
-  return std::chrono::seconds(value);
+static std::chrono::seconds reauthentication_timeout() {
+  return std::chrono::seconds(env_integer("TTVLA_REAUTHENTICATION_TIMEOUT_S", 30, 1, 3600, "a number of seconds"));
 }
-
-}  // namespace
 
 eprosima::fastdds::dds::Topic* Participant::Impl::topic(const std::string& topic_name,
                                                         eprosima::fastdds::dds::TypeSupport type) {
@@ -195,7 +195,7 @@ Participant::Participant(ParticipantOptions options) : impl_(std::make_shared<Im
     throw DdsError("participant profile '" + options.profile + "' not found in " +
                    (options.profiles_file.empty() ? default_profiles_file() : options.profiles_file));
   qos.name(options.name);
-  configure_participant_qos(options.name, qos);
+  const bool secured = configure_participant_qos(options.name, qos);
 
   impl_->name = options.name;
   impl_->profile = options.profile;
@@ -203,7 +203,7 @@ Participant::Participant(ParticipantOptions options) : impl_(std::make_shared<Im
   impl_->partition = options.partition ? *options.partition : env_or_empty("TTVLA_PARTITION");
 
   // A secured participant watches the peers it dropped (reauthentication.h).
-  if (!env_or_empty("TTVLA_SECURITY_DIR").empty())
+  if (secured)
     impl_->secured_peers = std::make_shared<SecuredPeers>(options.name, reauthentication_timeout());
   impl_->participant = factory->create_participant(impl_->domain_id, qos, impl_->secured_peers.get(),
                                                    eprosima::fastdds::dds::StatusMask::none());

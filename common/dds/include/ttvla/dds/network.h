@@ -61,7 +61,7 @@ void apply_network_scope(const NetworkScope& scope, const std::string& name,
 // All of it for a participant named `name` (whose profile QoS is `qos`): the scope above from the
 // environment, then DDS Security from TTVLA_SECURITY_DIR (PKI-DH, Access-Permissions, AES-GCM-GMAC;
 // the identity is $TTVLA_SECURITY_IDENTITY, else the name without "ttvla-"). Every participant of
-// the project is made through this.
-void configure_participant_qos(const std::string& name, eprosima::fastdds::dds::DomainParticipantQos& qos);
+// the project is made through this. Returns whether it is secured.
+bool configure_participant_qos(const std::string& name, eprosima::fastdds::dds::DomainParticipantQos& qos);
 
 }  // namespace ttvla::dds
